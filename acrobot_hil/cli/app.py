@@ -1,0 +1,36 @@
+"""The `acrobot-hil` command line."""
+
+from __future__ import annotations
+
+import typer
+
+from acrobot_hil import __version__
+from acrobot_hil.cli.config_cmd import config_app
+
+app = typer.Typer(
+    name="acrobot-hil",
+    help="Hardware-in-the-loop balance control of an Acrobot over CANopen (CiA-402).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.add_typer(config_app, name="config")
+
+# --- command registrations (one line each, owned by the module named) ---
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True, help="Print the version."),
+) -> None:
+    """Hardware-in-the-loop balance control of an Acrobot over CANopen (CiA-402)."""
+
+
+def main() -> None:
+    app()

@@ -1,0 +1,221 @@
+"""Validated configuration models.
+
+Every quantity is SI (m, kg, s, rad, N, N·m). A field may take degrees only
+when its name ends in ``_deg``; such fields are resolved to radians by the
+model itself, so downstream code never sees degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
+
+NonNegFloat = Annotated[float, Field(ge=0.0)]
+
+
+class StrictModel(BaseModel):
+    """Base for every config section: unknown keys are errors, values are frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class Friction(StrictModel):
+    """Joint friction of the plant: viscous (N·m·s/rad) and Coulomb (N·m)."""
+
+    viscous_p: NonNegFloat = 0.0
+    viscous_a: NonNegFloat = 0.0
+    coulomb_p: NonNegFloat = 0.0
+    coulomb_a: NonNegFloat = 0.0
+    coulomb_smoothing: PositiveFloat = Field(
+        default=1e-3,
+        description="Velocity (rad/s) over which Coulomb friction ramps through zero (tanh).",
+    )
+
+
+class PlantParams(StrictModel):
+    """Inertial parameters of the Acrobot.
+
+    The defaults are the paper's section IV point-mass model: massless links with
+    point masses at their tips. Setting ``com_*``/``inertia_*`` gives the
+    distributed-inertia model; ``rotor_inertia``/``gear_ratio`` add a geared motor
+    at the active joint.
+    """
+
+    l_p: PositiveFloat = 0.75
+    l_a: PositiveFloat = 0.5
+    m_p: PositiveFloat = 7.0
+    m_a: PositiveFloat = 8.0
+    g: PositiveFloat = 9.81
+    com_p: PositiveFloat | None = Field(
+        default=None, description="Distance base→proximal CoM (m); None = at the tip (paper)."
+    )
+    com_a: PositiveFloat | None = Field(
+        default=None, description="Distance elbow→distal CoM (m); None = at the tip (paper)."
+    )
+    inertia_p: NonNegFloat = Field(default=0.0, description="Proximal link inertia about its CoM (kg·m²).")
+    inertia_a: NonNegFloat = Field(default=0.0, description="Distal link inertia about its CoM (kg·m²).")
+    friction: Friction = Friction()
+    rotor_inertia: NonNegFloat = Field(default=0.0, description="Motor rotor inertia (kg·m²), motor side.")
+    gear_ratio: PositiveFloat = Field(default=1.0, description="Motor turns per joint turn.")
+
+    @model_validator(mode="after")
+    def _com_inside_link(self) -> PlantParams:
+        if self.com_p is not None and self.com_p > self.l_p:
+            raise ValueError(f"com_p={self.com_p} lies beyond the proximal link (l_p={self.l_p})")
+        if self.com_a is not None and self.com_a > self.l_a:
+            raise ValueError(f"com_a={self.com_a} lies beyond the distal link (l_a={self.l_a})")
+        return self
+
+    def scaled(self, **factors: float) -> PlantParams:
+        """A copy with the named fields multiplied, e.g. ``scaled(m_p=1.1)`` (model mismatch)."""
+        return self.model_copy(update={k: getattr(self, k) * v for k, v in factors.items()})
+
+
+class KapitzaGains(StrictModel):
+    """Gains and options of the paper's CoM single-inverted-pendulum law (eqs 8–28).
+
+    The defaults are section IV's gains with the literal (as printed) reading of
+    every open interpretation choice; see ``acrobot_hil.control.kapitza``.
+    """
+
+    k_p_theta: float = 900.0
+    k_d_theta: float = 900.0
+    k_p_r: float = 350.0
+    k_d_r: float = -900.0
+    theta_des: float = Field(default=0.0, description="Desired CoM angle θ_sdes (rad).")
+    r_des: PositiveFloat | None = Field(
+        default=None, description="Desired CoM radius (m); None = fully extended CoM radius."
+    )
+    inertia: Literal["point_mass", "unit"] = Field(
+        default="point_mass", description="I_s reading: m_s r_s² or 1 (eq. 18 then reads as an acceleration)."
+    )
+    gravity_term: Literal["literal", "torque"] = Field(
+        default="literal", description="eqs 8/18: m_s g sinθ_s as printed, or the torque m_s g r_s sinθ_s."
+    )
+    coriolis_term: Literal["literal", "physical"] = Field(
+        default="literal", description="eqs 8/18: m_s r_s θ̇_s ṙ_s as printed, or 2 m_s r_s θ̇_s ṙ_s."
+    )
+    centripetal_sign: Literal["literal", "physical"] = Field(
+        default="literal", description="eq. 22's G: +m_s r_s θ̇_s² as printed, or the physical −m_s r_s θ̇_s²."
+    )
+    virtual_force: Literal["diagonal", "full"] = Field(
+        default="diagonal", description="eqs 19–20: J_CoMᵀ rows / diagonal of M (printed), or full M⁻¹J_CoMᵀ."
+    )
+    posture_kp: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kp·θ_a (rad/rad).")
+    posture_kd: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kd·θ̇_a (s).")
+    posture_kp_p: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kp_p·θ_p (rad/rad).")
+    posture_kd_p: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kd_p·θ̇_p (s).")
+    posture_limit: PositiveFloat = Field(default=0.35, description="Clamp on the posture term |Δθ_sdes| (rad).")
+
+
+class LqrWeights(StrictModel):
+    """Diagonal LQR weights on (θ_p, θ_a, θ̇_p, θ̇_a) and on τ_a."""
+
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 100.0, 10.0, 10.0)
+    r: PositiveFloat = 0.01
+
+
+class PflGains(StrictModel):
+    """Collocated partial feedback linearisation (Spong 1995) with an LQR-style outer loop."""
+
+    k_p: float = Field(default=400.0, description="Outer-loop stiffness on θ_a (1/s²).")
+    k_d: float = Field(default=40.0, description="Outer-loop damping on θ̇_a (1/s).")
+    k_theta_p: float = Field(default=900.0, description="Passive-angle feed into θ_a's reference (rad/rad).")
+    k_omega_p: float = Field(default=150.0, description="Passive-rate feed into θ_a's reference (s).")
+
+
+class ControllerConfig(StrictModel):
+    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none"] = "kapitza"
+    kapitza: KapitzaGains = KapitzaGains()
+    lqr: LqrWeights = LqrWeights()
+    pfl: PflGains = PflGains()
+    model: PlantParams | None = Field(
+        default=None, description="The controller's model of the plant; None = the plant itself."
+    )
+
+
+class Limits(StrictModel):
+    """Safety envelope, enforced by the host safety layer and checked by the audit."""
+
+    torque: PositiveFloat = Field(default=500.0, description="|τ_a| clamp (N·m).")
+    joint_velocity: PositiveFloat = Field(default=30.0, description="|θ̇_p|, |θ̇_a| limit (rad/s).")
+    theta_p_max: PositiveFloat = Field(default=math.radians(120.0), description="|θ_p| limit (rad).")
+    theta_a_max: PositiveFloat = Field(default=math.radians(170.0), description="|θ_a| limit (rad).")
+    com_angle_max: PositiveFloat = Field(default=math.radians(90.0), description="|θ_s| limit (rad).")
+
+
+class InitialState(StrictModel):
+    """Initial joint state. Angles in rad unless given through the ``_deg`` fields."""
+
+    theta_p: float = 0.0
+    theta_a: float = 0.0
+    omega_p: float = 0.0
+    omega_a: float = 0.0
+    theta_p_deg: float | None = None
+    theta_a_deg: float | None = None
+
+    @model_validator(mode="after")
+    def _resolve_degrees(self) -> InitialState:
+        # Resolve once, here, so the rest of the code sees radians only.
+        if self.theta_p_deg is not None:
+            object.__setattr__(self, "theta_p", math.radians(self.theta_p_deg))
+            object.__setattr__(self, "theta_p_deg", None)
+        if self.theta_a_deg is not None:
+            object.__setattr__(self, "theta_a", math.radians(self.theta_a_deg))
+            object.__setattr__(self, "theta_a_deg", None)
+        return self
+
+
+class TipForce(StrictModel):
+    """A Cartesian force (N) at the distal tip, active for t_start <= t < t_end (s)."""
+
+    t_start: NonNegFloat
+    t_end: NonNegFloat
+    fx: float = 0.0
+    fy: float = 0.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> TipForce:
+        if self.t_end <= self.t_start:
+            raise ValueError(f"t_end={self.t_end} must be after t_start={self.t_start}")
+        return self
+
+
+class SimSettings(StrictModel):
+    duration: PositiveFloat = 10.0
+    step: PositiveFloat = Field(default=1e-4, description="RK4 plant step (s).")
+    control_rate: PositiveFloat = Field(default=1000.0, description="Controller rate (Hz), zero-order hold.")
+    seed: int = 0
+    initial: InitialState = InitialState()
+    disturbances: tuple[TipForce, ...] = ()
+    torque_saturation: bool = True
+    encoder_counts_per_rev: int | None = Field(default=None, gt=0, description="Quantise measured angles.")
+    measurement_delay: NonNegFloat = Field(default=0.0, description="Delay of the measured state (s).")
+    angle_noise_std: NonNegFloat = 0.0
+    velocity_noise_std: NonNegFloat = 0.0
+    torque_noise_std: NonNegFloat = 0.0
+    log_rate: PositiveFloat = Field(default=1000.0, description="Rate of logged samples (Hz).")
+
+    @model_validator(mode="after")
+    def _rates_consistent(self) -> SimSettings:
+        ratio = 1.0 / (self.control_rate * self.step)
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(
+                f"control period 1/{self.control_rate} Hz must be a whole number of plant steps ({self.step} s)"
+            )
+        return self
+
+
+class AcrobotConfig(StrictModel):
+    """Top-level configuration file."""
+
+    plant: PlantParams = PlantParams()
+    controller: ControllerConfig = ControllerConfig()
+    limits: Limits = Limits()
+    sim: SimSettings = SimSettings()
+
+    @property
+    def controller_model(self) -> PlantParams:
+        return self.controller.model if self.controller.model is not None else self.plant
