@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import sys
+
 import typer
 
 from acrobot_hil import __version__
@@ -17,6 +20,10 @@ app = typer.Typer(
 app.add_typer(config_app, name="config")
 
 # --- command registrations (one line each, owned by the module named) ---
+from acrobot_hil.cli.sim_cmd import reproduce, sim  # noqa: E402
+
+app.command("sim")(sim)
+app.command("reproduce")(reproduce)
 
 
 def _version_callback(value: bool) -> None:
@@ -33,4 +40,14 @@ def _root(
 
 
 def main() -> None:
-    app()
+    """Console entry point: one-line errors, never a traceback (ACROBOT_HIL_DEBUG=1 shows one)."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as err:
+        if os.environ.get("ACROBOT_HIL_DEBUG"):
+            raise
+        print(f"error: {type(err).__name__}: {err} (set ACROBOT_HIL_DEBUG=1 for a traceback)", file=sys.stderr)
+        sys.exit(1)

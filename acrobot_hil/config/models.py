@@ -12,6 +12,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
+from acrobot_hil.config.lqr_integral import LqrIntegralGains
+
 NonNegFloat = Annotated[float, Field(ge=0.0)]
 
 
@@ -73,11 +75,28 @@ class PlantParams(StrictModel):
         return self.model_copy(update={k: getattr(self, k) * v for k, v in factors.items()})
 
 
+class PostureLoop(StrictModel):
+    """Outer posture loop of the ``kapitza`` variant (not in the paper; ``kapitza-literal`` ignores it).
+
+    θ_sdes = θ_des + clamp(k_a·θ_a + d_a·θ̇_a + k_p·θ_p + d_p·θ̇_p, ±limit). The literal law
+    (eqs 25–28) leaves the posture and the angular momentum about the base unregulated at
+    first order (a double zero eigenvalue at upright); this term closes that loop. Defaults: the
+    θ_a/θ̇_a gains that minimise the spectral abscissa of the closed loop linearised at upright on
+    the section IV plant (slowest mode −0.39 1/s); θ_p/θ̇_p feeds are off.
+    """
+
+    k_a: float = Field(default=-0.009, description="θ_sdes gain on θ_a (rad/rad).")
+    d_a: float = Field(default=-0.023, description="θ_sdes gain on θ̇_a (s).")
+    k_p: float = Field(default=0.0, description="θ_sdes gain on θ_p (rad/rad).")
+    d_p: float = Field(default=0.0, description="θ_sdes gain on θ̇_p (s).")
+    limit: PositiveFloat = Field(default=0.35, description="Clamp on the posture term |Δθ_sdes| (rad).")
+
+
 class KapitzaGains(StrictModel):
     """Gains and options of the paper's CoM single-inverted-pendulum law (eqs 8–28).
 
-    The defaults are section IV's gains with the literal (as printed) reading of
-    every open interpretation choice; see ``acrobot_hil.control.kapitza``.
+    Gains are section IV's. The interpretation options apply to the ``kapitza`` variant;
+    ``kapitza-literal`` always uses the literal reading of each (see ``acrobot_hil.control.kapitza``).
     """
 
     k_p_theta: float = 900.0
@@ -103,11 +122,7 @@ class KapitzaGains(StrictModel):
     virtual_force: Literal["diagonal", "full"] = Field(
         default="diagonal", description="eqs 19–20: J_CoMᵀ rows / diagonal of M (printed), or full M⁻¹J_CoMᵀ."
     )
-    posture_kp: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kp·θ_a (rad/rad).")
-    posture_kd: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kd·θ̇_a (s).")
-    posture_kp_p: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kp_p·θ_p (rad/rad).")
-    posture_kd_p: float = Field(default=0.0, description="Posture outer loop: θ_sdes += kd_p·θ̇_p (s).")
-    posture_limit: PositiveFloat = Field(default=0.35, description="Clamp on the posture term |Δθ_sdes| (rad).")
+    posture: PostureLoop = PostureLoop()
 
 
 class LqrWeights(StrictModel):
@@ -115,22 +130,30 @@ class LqrWeights(StrictModel):
 
     q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 100.0, 10.0, 10.0)
     r: PositiveFloat = 0.01
+    discrete: bool = Field(
+        default=False,
+        description="Design on the zero-order-hold discretisation at sim.control_rate (discrete ARE).",
+    )
 
 
 class PflGains(StrictModel):
-    """Collocated partial feedback linearisation (Spong 1995) with an LQR-style outer loop."""
+    """Collocated partial feedback linearisation (Spong 1995): τ_a makes θ̈_a = v.
 
-    k_p: float = Field(default=400.0, description="Outer-loop stiffness on θ_a (1/s²).")
-    k_d: float = Field(default=40.0, description="Outer-loop damping on θ̇_a (1/s).")
-    k_theta_p: float = Field(default=900.0, description="Passive-angle feed into θ_a's reference (rad/rad).")
-    k_omega_p: float = Field(default=150.0, description="Passive-rate feed into θ_a's reference (s).")
+    The outer loop v = −K·(θ_p, θ_a, θ̇_p, θ̇_a) is an LQR on the linearisation of the
+    PFL-reduced system (θ̈_a = v, passive joint driven through the coupling), with these weights.
+    """
+
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 10.0, 10.0, 1.0)
+    r: PositiveFloat = Field(default=0.01, description="Weight on v (rad/s²)².")
+    v_limit: PositiveFloat = Field(default=200.0, description="Clamp on the commanded θ̈_a (rad/s²).")
 
 
 class ControllerConfig(StrictModel):
-    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none"] = "kapitza"
+    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral"] = "kapitza"
     kapitza: KapitzaGains = KapitzaGains()
     lqr: LqrWeights = LqrWeights()
     pfl: PflGains = PflGains()
+    lqr_integral: LqrIntegralGains = LqrIntegralGains()
     model: PlantParams | None = Field(
         default=None, description="The controller's model of the plant; None = the plant itself."
     )
@@ -208,6 +231,12 @@ class SimSettings(StrictModel):
         return self
 
 
+# Section modules import StrictModel/PlantParams from this (then partly loaded) module, so they come last.
+from acrobot_hil.config.bus import BusConfig  # noqa: E402
+from acrobot_hil.config.emulator import EmulatorConfig  # noqa: E402
+from acrobot_hil.config.runtime import RuntimeConfig  # noqa: E402
+
+
 class AcrobotConfig(StrictModel):
     """Top-level configuration file."""
 
@@ -215,6 +244,9 @@ class AcrobotConfig(StrictModel):
     controller: ControllerConfig = ControllerConfig()
     limits: Limits = Limits()
     sim: SimSettings = SimSettings()
+    bus: BusConfig = BusConfig()
+    emulator: EmulatorConfig = EmulatorConfig()
+    runtime: RuntimeConfig = RuntimeConfig()
 
     @property
     def controller_model(self) -> PlantParams:

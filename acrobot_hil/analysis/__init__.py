@@ -1,0 +1,1 @@
+"""Post-run analysis of MCAP logs: section III of the paper (Kapitza effective potential)."""

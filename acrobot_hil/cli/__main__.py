@@ -1,0 +1,3 @@
+from acrobot_hil.cli.app import main
+
+main()

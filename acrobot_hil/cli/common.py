@@ -1,0 +1,50 @@
+"""Helpers shared by the commands: config resolution, overrides, default log paths."""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from acrobot_hil.cli.errors import fail
+from acrobot_hil.config import AcrobotConfig, ConfigError, load_config
+from acrobot_hil.config.loader import format_validation_error
+
+DEFAULT_CONFIG = Path("configs/paper.yaml")
+LOG_DIR = Path("logs")
+
+
+def resolve_config(path: Path | None) -> AcrobotConfig:
+    """The given config, else configs/paper.yaml when run from the repo, else the built-in defaults."""
+    try:
+        if path is not None:
+            return load_config(path)
+        if DEFAULT_CONFIG.is_file():
+            return load_config(DEFAULT_CONFIG)
+    except ConfigError as err:
+        fail(str(err))
+    return AcrobotConfig()
+
+
+def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in update.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def with_overrides(cfg: AcrobotConfig, overrides: dict[str, Any], source: str = "command line") -> AcrobotConfig:
+    """Re-validate ``cfg`` with nested ``overrides`` so CLI values get the same checks as files."""
+    if not overrides:
+        return cfg
+    try:
+        return AcrobotConfig.model_validate(_merge(cfg.model_dump(), overrides))
+    except ValidationError as err:
+        fail(format_validation_error(source, err))
+
+
+def default_log_path(prefix: str) -> Path:
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    return LOG_DIR / f"{prefix}-{stamp}.mcap"

@@ -1,0 +1,31 @@
+"""Config of the LQR-with-integral-action balance controller (``kind: lqr-integral``)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+
+NonNegFloat = Annotated[float, Field(ge=0.0)]
+
+
+# models.py imports this module, so it cannot import models.StrictModel back; same settings.
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class LqrIntegralGains(_Strict):
+    """Weights on (θ_p, θ_a, θ̇_p, θ̇_a, ∫θ_p dt) and τ_a, plus the anti-windup settings.
+
+    The integral state is what lets the law hold a steady push: it trims the posture
+    until the CoM leans far enough that gravity cancels the push about the base.
+    """
+
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 100.0, 10.0, 10.0)
+    q_integral: NonNegFloat = Field(default=200.0, description="Weight on ∫θ_p dt (1/(rad² s²)).")
+    r: PositiveFloat = 0.01
+    integral_limit: PositiveFloat = Field(default=0.5, description="Clamp on |∫θ_p dt| (rad·s), anti-windup.")
+    torque_limit: PositiveFloat | None = Field(
+        default=150.0,
+        description="Torque (N·m) above which the integrator stops (conditional integration); None = limits.torque.",
+    )

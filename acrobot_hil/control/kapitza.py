@@ -1,0 +1,240 @@
+"""Chen et al.'s CoM single-inverted-pendulum balance law (paper eqs 6–28), two variants.
+
+``kapitza-literal`` (:class:`KapitzaLiteralController`) is the law exactly as printed, with only
+the verified typo fixes of ``paper-notes.md``. ``kapitza`` (:class:`KapitzaController`) adds the
+smallest change we found that actually returns the Acrobot to upright: a posture outer loop.
+
+Interpretation choices (config field in ``controller.kapitza``; literal reading first):
+
+* eq. 1 / 6–7: b = Coriolis + gravity (+ the controller model's joint friction, zero in the
+  paper); B_a = −b_a/M_aa, B_p = −b_p/M_pp, M_p = −M_pa/M_pp. Eqs 6–7 are read as
+  "output = commanded + drift" (the printed double θ̈_a is a typesetting loss).
+* eqs 10–14: the CoM of the controller's model (``cfg.controller_model``; link CoMs at
+  ``com_p``/``com_a``, point masses at the tips in the paper).
+* eq. 16: the corrected form, θ̈ = [2(xẋ+yẏ)(−xẏ+ẋy) + (xÿ−ẍy)(x²+y²)]/(x²+y²)², so
+  P ≡ 1 (eq. 17).
+* eq. 18 / 8, ``inertia``: I_s = m_s r_s² (point mass at the CoM radius; I_s is undefined in
+  the paper) or 1.
+* eq. 18 / 8, ``gravity_term``: printed m_s g sinθ_s (a force among torques), or the
+  dimensionally consistent torque m_s g r_s sinθ_s.
+* eq. 18 / 8, ``coriolis_term``: printed m_s r_s θ̇_s ṙ_s, or the physical 2 m_s r_s θ̇_s ṙ_s.
+* eqs 19–20, ``virtual_force``: printed diagonal (J_CoMᵀ rows divided by M_aa and M_pp; D with
+  the fix 2 l_p l_a m_p m_a cθ_a, so D = (m_p+m_a)·M_pp), or the full M⁻¹J_CoMᵀ.
+* eqs 21–22, ``centripetal_sign``: G = m_s g cosθ_s + m_s r_s θ̇_s² as printed, or the
+  physical radial balance −m_s r_s θ̇_s²; G_s, G_c read as G·sinθ_s, G·cosθ_s.
+* eq. 25 / 26: as printed; eq. 26 is exact collocated partial feedback linearisation, so the
+  plant's θ̈_a equals eq. 25's command exactly when the model is right.
+* eq. 27, ``theta_des``: θ_sdes (0 = upright). eq. 28, ``r_des``: None = fully extended CoM
+  radius (not given for section IV). Gains as section IV prints them, K_dr = −900 kept negative.
+* ``kapitza`` only, ``posture``: θ_sdes += clamp(k_a θ_a + d_a θ̇_a + k_p θ_p + d_p θ̇_p, ±limit).
+  ``kapitza-literal`` forces every literal reading above and ignores ``posture``.
+
+Two implementations of the same law: :func:`kapitza_torque` (scalar ``math`` on floats with the
+algebra simplified by the identities P ≡ 1, C_pxs − C_pyc ≡ 0 and closed forms of A and O; the
+1 kHz hot path) and ``kapitza_law.terms`` (term by term as printed, numpy; ``torque_batch``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control.batch import BatchController
+from acrobot_hil.control.kapitza_law import KapitzaLaw, terms
+from acrobot_hil.dynamics.state import JointState
+
+_sin, _cos, _sqrt, _atan2 = math.sin, math.cos, math.sqrt, math.atan2
+
+
+class VirtualInputs(NamedTuple):
+    """The CoM SIP quantities of one evaluation, for logging (``/acrobot/com``)."""
+
+    theta_s: float
+    r_s: float
+    omega_s: float
+    r_dot: float
+    T_s: float
+    R_s: float
+
+
+class _Fast(NamedTuple):
+    """Constants of the scalar path, precomputed once per law."""
+
+    kp: float  # CoM lever of θ_p: (m_p lc_p + m_a l_p)/m_s
+    ka: float  # CoM lever of θ_a: m_a lc_a/m_s
+    kpka: float
+    a_pp: float
+    a_pa: float
+    a_aa: float
+    a_c: float
+    grav_p: float
+    grav_a: float
+    vis_p: float
+    vis_a: float
+    cou_p: float
+    cou_a: float
+    cou_eps: float
+    friction: bool
+    ms: float
+    msg: float
+    kpt: float
+    kdt: float
+    kpr: float
+    kdr: float
+    th_des: float
+    r_des: float
+    point_mass: bool
+    grav_torque: bool
+    cor: float
+    cen: float
+    full: bool
+    pka: float
+    pda: float
+    pkp: float
+    pdp: float
+    plim: float
+    posture: bool
+
+
+def _fast_constants(law: KapitzaLaw) -> _Fast:
+    m = law.model
+    ms = m.total_mass
+    kp = (m.m_p * m.lc_p + m.m_a * m.l_p) / ms
+    ka = m.m_a * m.lc_a / ms
+    return _Fast(
+        kp,
+        ka,
+        kp * ka,
+        m.a_pp,
+        m.a_pa,
+        m.a_aa,
+        m.a_c,
+        m.grav_p,
+        m.grav_a,
+        m.viscous_p,
+        m.viscous_a,
+        m.coulomb_p,
+        m.coulomb_a,
+        m.coulomb_eps,
+        m.has_friction,
+        ms,
+        ms * m.g,
+        law.k_p_theta,
+        law.k_d_theta,
+        law.k_p_r,
+        law.k_d_r,
+        law.theta_des,
+        law.r_des,
+        law.point_mass_inertia,
+        law.gravity_torque,
+        law.coriolis_factor,
+        law.centripetal_sign,
+        law.full_virtual_force,
+        law.posture_k_a,
+        law.posture_d_a,
+        law.posture_k_p,
+        law.posture_d_p,
+        law.posture_limit,
+        bool(law.posture_k_a or law.posture_d_a or law.posture_k_p or law.posture_d_p),
+    )
+
+
+def kapitza_torque(c: _Fast, tp: float, ta: float, wp: float, wa: float) -> tuple[float, VirtualInputs]:
+    """Eqs 6–28 on floats: τ_a (N·m) and the virtual inputs. Same law as ``kapitza_law.terms``."""
+    sp, cp = _sin(tp), _cos(tp)
+    q = tp + ta
+    sq, cq = _sin(q), _cos(q)
+    sa, ca = _sin(ta), _cos(ta)
+    wq = wp + wa
+    kp, ka = c.kp, c.ka
+    # CoM (eq. 10) and its velocity (eq. 11).
+    x = -kp * sp - ka * sq
+    y = kp * cp + ka * cq
+    vx = -kp * cp * wp - ka * cq * wq
+    vy = -kp * sp * wp - ka * sq * wq
+    r2 = x * x + y * y
+    r = _sqrt(r2)
+    th = -_atan2(x, y)
+    om = (x * vy - vx * y) / r2  # eq. 15
+    rd = (x * vx + y * vy) / r
+    # Mass matrix and b (eq. 1).
+    m_pp = c.a_pp + 2.0 * c.a_c * ca
+    m_pa = c.a_pa + c.a_c * ca
+    m_aa = c.a_aa
+    h = c.a_c * sa
+    gq = c.grav_a * sq
+    b_p = -h * (2.0 * wp * wa + wa * wa) - c.grav_p * sp - gq
+    b_a = h * wp * wp - gq
+    if c.friction:
+        b_p += c.vis_p * wp + c.cou_p * math.tanh(wp / c.cou_eps)
+        b_a += c.vis_a * wa + c.cou_a * math.tanh(wa / c.cou_eps)
+    # Eq. 17 with P ≡ 1: A = (xJ_ya − yJ_xa)/r², O from eq. 16 in closed form.
+    A = c.ka * (c.kp * ca + c.ka) / r2
+    O = -2.0 * rd * om / r + c.kpka * sa * (wp * wp - wq * wq) / r2  # noqa: E741 - the paper's name
+    # Eqs 27–28.
+    th_des = c.th_des
+    if c.posture:
+        d = c.pka * ta + c.pda * wa + c.pkp * tp + c.pdp * wp
+        th_des += c.plim if d > c.plim else (-c.plim if d < -c.plim else d)
+    T = -c.kpt * (th - th_des) - c.kdt * om
+    R = -c.kpr * (r - c.r_des) - c.kdr * rd
+    # Eqs 18, 21–22: E, I_s and G (s_s = −x/r, c_s = y/r).
+    s_s = -x / r
+    E = c.msg * s_s * (r if c.grav_torque else 1.0) + c.cor * c.ms * r * om * rd
+    I_s = c.ms * r2 if c.point_mass else 1.0
+    G = c.msg * y / r + c.cen * c.ms * r * om * om
+    # Radial unit force at the CoM: generalised force J_CoMᵀe_r = (0, q_a) (no torque about the base).
+    q_a = -c.kpka * sa / r
+    inv_pp = 1.0 / m_pp
+    if c.full:
+        det = m_pp * m_aa - m_pa * m_pa
+        c_ap = -q_a * (A * m_pp - m_pa) / det
+    else:
+        c_ap = -q_a * A / m_aa
+    B_ap = -A * b_a / m_aa - b_p * inv_pp
+    den = A - m_pa * inv_pp
+    acc = ((E + T) / I_s + (R + G) * c_ap - B_ap - O) / den  # eq. 25
+    tau = (m_aa - m_pa * m_pa * inv_pp) * acc - m_pa * b_p * inv_pp + b_a  # eq. 26
+    return tau, VirtualInputs(th, r, om, rd, T, R)
+
+
+class _KapitzaBase(BatchController):
+    literal: bool = False
+
+    def __init__(self, cfg: AcrobotConfig) -> None:
+        self.law = KapitzaLaw.build(cfg.controller_model, cfg.controller.kapitza, literal=self.literal)
+        self._c = _fast_constants(self.law)
+        self.last_virtual: VirtualInputs | None = None
+
+    def torque(self, state: JointState, t: float) -> float:
+        tau, self.last_virtual = kapitza_torque(self._c, state[0], state[1], state[2], state[3])
+        return tau
+
+    def torque_batch(self, state: JointState, t: float) -> np.ndarray:
+        return np.asarray(terms(self.law, state[0], state[1], state[2], state[3]).tau_a, dtype=float)
+
+    def virtual_inputs(self, state: JointState | None = None) -> VirtualInputs | None:
+        """θ_s, r_s, θ̇_s, ṙ_s, T_s, R_s at ``state``; without one, those of the last ``torque`` call."""
+        if state is None:
+            return self.last_virtual
+        return kapitza_torque(self._c, state[0], state[1], state[2], state[3])[1]
+
+    def reset(self) -> None:
+        self.last_virtual = None
+
+
+class KapitzaLiteralController(_KapitzaBase):
+    """Eqs 6–28 as printed (typo fixes only); every open choice at its literal reading; no posture loop."""
+
+    name = "kapitza-literal"
+    literal = True
+
+
+class KapitzaController(_KapitzaBase):
+    """Eqs 6–28 with the configured interpretation options and the posture outer loop on θ_sdes."""
+
+    name = "kapitza"
+    literal = False

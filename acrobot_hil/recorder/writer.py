@@ -1,0 +1,341 @@
+"""Non-blocking MCAP recorder.
+
+Threading and drop policy: ``log()`` runs on the caller's (real-time) thread and
+does only a dict lookup, a length check and a ``deque.append`` — no lock, no
+I/O, no encoding. A single writer thread drains the deque, encodes JSON and
+feeds ``mcap.writer.Writer``. When the deque holds ``queue_size`` records the
+new record is dropped and counted per topic (never silently): the counts are
+in ``stats``, in a ``/recorder/stats`` message about once a second, and in the
+"recorder" metadata record written at close.
+
+Counters are per producing thread (``threading.local``) so that several
+producers (control loop, CAN tap) never race on a shared ``+=``.
+
+Flush policy: every ``flush_interval`` seconds (default 0.5 s) the writer
+closes the open chunk, writes it and ``os.fsync``s the file, so a SIGKILL or
+power cut loses at most about that much data. The writer hands the GIL back
+after every small batch so the control loop's wake-up is not delayed by
+encoding work.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+import zlib
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from acrobot_hil.config.loader import dump_config
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.recorder import topics
+from acrobot_hil.recorder.metadata import (
+    CONFIG_ATTACHMENT_NAME,
+    CONFIG_METADATA_NAME,
+    RECORDER_METADATA_NAME,
+    RUN_METADATA_NAME,
+    RunMetadata,
+)
+
+PROFILE = ""  # no ROS profile: plain json + jsonschema
+_BATCH = 16  # records encoded per GIL hold in the writer thread (~0.2 ms)
+
+
+class RecorderError(Exception):
+    """The recorder could not open or write its file; ``str()`` is one line."""
+
+
+@dataclass(frozen=True, slots=True)
+class RecorderStats:
+    queued: int
+    written: int
+    dropped: int
+    encode_errors: int = 0
+    dropped_by_topic: Mapping[str, int] = field(default_factory=dict)
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "queued": self.queued,
+            "written": self.written,
+            "dropped": self.dropped,
+            "encode_errors": self.encode_errors,
+            "dropped_by_topic": dict(self.dropped_by_topic),
+            "error": self.error,
+        }
+
+
+class _Counters:
+    __slots__ = ("dropped", "dropped_by_topic", "queued")
+
+    def __init__(self) -> None:
+        self.queued = 0
+        self.dropped = 0
+        self.dropped_by_topic: dict[str, int] = {}
+
+
+def _json_default(obj: Any) -> Any:
+    # numpy scalars and arrays, without importing numpy here.
+    item = getattr(obj, "item", None)
+    if callable(item):
+        tolist = getattr(obj, "tolist", None)
+        return tolist() if callable(tolist) and getattr(obj, "ndim", False) else item()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def _finite(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+# One encoder for the process: json.dumps() with options builds a new one per call.
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default)
+_LAX_ENCODER = json.JSONEncoder(default=_json_default)
+
+
+def encode(msg: Mapping[str, Any]) -> bytes:
+    """Compact JSON; non-finite floats become null (JSON has no NaN)."""
+    try:
+        return _ENCODER.encode(msg).encode()
+    except ValueError:
+        return _ENCODER.encode(_finite(json.loads(_LAX_ENCODER.encode(msg)))).encode()
+
+
+class Recorder:
+    """Use ``Recorder.open(...)`` as a context manager; see the module docstring."""
+
+    def __init__(
+        self,
+        path: Path,
+        metadata: RunMetadata,
+        config: AcrobotConfig | None = None,
+        queue_size: int = 65536,
+        flush_interval: float = 0.5,
+        fsync: bool = True,
+        chunk_size: int = 1 << 20,
+        compression: CompressionType = CompressionType.ZSTD,
+    ) -> None:
+        if queue_size < 1:
+            raise ValueError("queue_size must be at least 1")
+        self.path = Path(path)
+        self.metadata = metadata
+        self._start_ns = metadata.start_ns
+        self._queue: deque[tuple[int, float, Mapping[str, Any]]] = deque()
+        self._max = queue_size
+        self._flush_interval = flush_interval
+        self._fsync = fsync
+        self._local = threading.local()
+        self._all_counters: list[_Counters] = []
+        self._counters_lock = threading.Lock()  # taken once per producing thread, never per record
+        self._written = 0
+        self._encode_errors = 0
+        self._last_log_time = self._start_ns
+        self._error: str | None = None
+        self._closed = False
+        self._stopping = False
+        self._wake = threading.Event()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed by close()
+        except OSError as err:
+            raise RecorderError(f"{self.path}: cannot open for writing: {err.strerror or err}") from None
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
+        self._writer.start(profile=PROFILE, library="acrobot-hil recorder")
+        self._channel_of: dict[str, int] = {}
+        self._topic_of: dict[int, str] = {}
+        for spec in topics.SPECS.values():
+            schema_id = self._writer.register_schema(spec.schema_name, "jsonschema", spec.schema_bytes())
+            cid = self._writer.register_channel(spec.name, "json", schema_id)
+            self._channel_of[spec.name] = cid
+            self._topic_of[cid] = spec.name
+        self._writer.add_metadata(RUN_METADATA_NAME, metadata.to_mcap())
+        if config is not None:
+            text = dump_config(config)
+            crc = f"{zlib.crc32(text.encode()):08x}"
+            self._writer.add_metadata(CONFIG_METADATA_NAME, {"format": "yaml", "yaml": text, "crc32": crc})
+            self._writer.add_attachment(
+                create_time=time.time_ns(),
+                log_time=self._start_ns,
+                name=CONFIG_ATTACHMENT_NAME,
+                media_type="application/yaml",
+                data=text.encode(),
+            )
+        self._flush_to_disk()
+        self._thread = threading.Thread(target=self._run, name="mcap-recorder", daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def open(
+        cls,
+        path: Path,
+        metadata: RunMetadata,
+        config: AcrobotConfig | None = None,
+        queue_size: int = 65536,
+        **options: Any,
+    ) -> Recorder:
+        return cls(Path(path), metadata, config, queue_size, **options)
+
+    # -- producer side (real-time safe) ------------------------------------------------
+
+    def _counters(self) -> _Counters:
+        c: _Counters | None = getattr(self._local, "c", None)
+        if c is None:
+            c = _Counters()
+            self._local.c = c
+            with self._counters_lock:
+                self._all_counters.append(c)
+        return c
+
+    def log(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
+        """Queue one record; never blocks. ``t`` is seconds since run start.
+
+        ``msg`` is kept by reference until written: pass a fresh dict each time.
+        Raises ValueError for a topic outside ``topics.SPECS``.
+        """
+        cid = self._channel_of.get(topic)
+        if cid is None:
+            raise ValueError(f"unknown topic {topic!r}; known topics: {', '.join(topics.ALL_TOPICS)}")
+        c = self._counters()
+        if self._closed or len(self._queue) >= self._max:
+            c.dropped += 1
+            c.dropped_by_topic[topic] = c.dropped_by_topic.get(topic, 0) + 1
+            return
+        self._queue.append((cid, t, msg))
+        c.queued += 1
+
+    @property
+    def pending(self) -> int:
+        """Records queued but not yet written (for producers that may wait, e.g. offline generators)."""
+        return len(self._queue)
+
+    @property
+    def stats(self) -> RecorderStats:
+        with self._counters_lock:
+            counters = list(self._all_counters)
+        by_topic: dict[str, int] = {}
+        for c in counters:
+            for name, n in list(c.dropped_by_topic.items()):
+                by_topic[name] = by_topic.get(name, 0) + n
+        return RecorderStats(
+            queued=sum(c.queued for c in counters),
+            written=self._written,
+            dropped=sum(c.dropped for c in counters),
+            encode_errors=self._encode_errors,
+            dropped_by_topic=by_topic,
+            error=self._error,
+        )
+
+    # -- writer thread ----------------------------------------------------------------
+
+    def _run(self) -> None:
+        next_flush = time.monotonic() + self._flush_interval
+        try:
+            while True:
+                n = self._drain(_BATCH)
+                now = time.monotonic()
+                if now >= next_flush:
+                    self._write_stats()
+                    self._flush_to_disk()
+                    next_flush = now + self._flush_interval
+                if n == 0:
+                    if self._stopping:
+                        break
+                    self._wake.wait(0.002)
+                else:
+                    time.sleep(0)  # hand the GIL to the control loop between batches
+        except Exception as err:  # disk full, I/O error: keep the loop alive, report at close
+            self._error = f"{self.path}: write failed: {err}"
+
+    def _drain(self, limit: int) -> int:
+        q = self._queue
+        add = self._writer.add_message
+        start = self._start_ns
+        n = 0
+        while n < limit and q:
+            cid, t, msg = q.popleft()
+            n += 1
+            try:
+                data = encode(msg)
+                log_time = start + round(t * 1e9)
+            except (TypeError, ValueError, OverflowError):
+                self._encode_errors += 1
+                continue
+            if log_time < 0:
+                self._encode_errors += 1
+                continue
+            add(cid, log_time, data, log_time)
+            self._written += 1
+            if log_time > self._last_log_time:
+                self._last_log_time = log_time
+        return n
+
+    def _write_stats(self) -> None:
+        s = self.stats
+        msg = {"queued": s.queued, "written": s.written, "dropped": s.dropped, "encode_errors": s.encode_errors}
+        lt = self._last_log_time
+        self._writer.add_message(self._channel_of[topics.RECORDER_STATS], lt, encode(msg), lt)
+
+    def _flush_to_disk(self) -> None:
+        self._writer.flush()  # type: ignore[no-untyped-call]
+        if self._fsync:
+            os.fsync(self._file.fileno())
+
+    # -- closing ------------------------------------------------------------------------
+
+    def close(self, timeout: float = 30.0) -> RecorderStats:
+        """Drain the queue, write summary and index, close the file. Idempotent, bounded by ``timeout``."""
+        if self._closed:
+            return self.stats
+        self._closed = True
+        self._stopping = True
+        self._wake.set()
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            self._error = self._error or f"{self.path}: writer thread did not finish within {timeout} s"
+            return self.stats
+        try:
+            self._write_stats()
+            s = self.stats
+            self._writer.add_metadata(
+                RECORDER_METADATA_NAME,
+                {
+                    "queued": str(s.queued),
+                    "written": str(s.written),
+                    "dropped": str(s.dropped),
+                    "encode_errors": str(s.encode_errors),
+                    "dropped_by_topic": json.dumps(dict(s.dropped_by_topic), sort_keys=True),
+                },
+            )
+            self._writer.finish()  # type: ignore[no-untyped-call]
+            self._file.flush()
+            if self._fsync:
+                os.fsync(self._file.fileno())
+        except Exception as err:
+            self._error = self._error or f"{self.path}: closing failed: {err}"
+        finally:
+            self._file.close()
+        return self.stats
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        stats = self.close()
+        if stats.error is not None and exc_type is None:
+            raise RecorderError(stats.error)

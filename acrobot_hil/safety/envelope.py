@@ -1,0 +1,73 @@
+"""Per-cycle checks on the computed torque and on the measured state."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from acrobot_hil.config.models import Limits
+from acrobot_hil.dynamics.com import com_state
+from acrobot_hil.dynamics.model import AcrobotModel
+from acrobot_hil.dynamics.state import JointState
+from acrobot_hil.safety.events import SafetyEvent, SafetyLog
+
+
+@dataclass(slots=True)
+class TorqueGuard:
+    """NaN/inf guard (trips: a controller that emits garbage is not trusted again) and a clamp.
+
+    Clamping is logged on its rising edge only, so a saturating law does not flood the
+    log; ``clamped_cycles`` still counts every clamped cycle.
+    """
+
+    limit: float
+    clamped_cycles: int = 0
+    _clamping: bool = False
+
+    def apply(self, tau: float, cycle: int, log: SafetyLog) -> float:
+        if not math.isfinite(tau):
+            log.add(SafetyEvent("nan_guard", f"controller returned {tau!r}; commanding 0 N·m", cycle, trip=True))
+            return 0.0
+        if -self.limit <= tau <= self.limit:
+            self._clamping = False
+            return tau
+        self.clamped_cycles += 1
+        if not self._clamping:
+            self._clamping = True
+            log.add(SafetyEvent("torque_clamp", f"|{tau:.1f}| N·m clamped to {self.limit:.1f} N·m", cycle))
+        return math.copysign(self.limit, tau)
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """Joint velocity, joint angle and CoM angle limits; leaving any of them trips a quick stop."""
+
+    limits: Limits
+    model: AcrobotModel
+
+    def check(self, s: JointState, cycle: int, log: SafetyLog, trip: bool = True) -> bool:
+        """True when the state is inside. With ``trip=False`` (dry run) violations are only logged."""
+        lim = self.limits
+        v = lim.joint_velocity
+        # A NaN state fails every comparison below, so test finiteness first.
+        if not all(math.isfinite(x) for x in s):
+            log.add(SafetyEvent("nan_guard", f"non-finite measured state {tuple(s)}", cycle, trip=trip))
+            return False
+        if abs(s.omega_p) > v or abs(s.omega_a) > v:
+            reason = f"joint velocity ({s.omega_p:.2f}, {s.omega_a:.2f}) rad/s beyond ±{v:.2f} rad/s"
+            log.add(SafetyEvent("velocity_limit", reason, cycle, trip=trip))
+            return False
+        if abs(s.theta_p) > lim.theta_p_max:
+            reason = f"|θ_p| = {math.degrees(abs(s.theta_p)):.1f}° beyond {math.degrees(lim.theta_p_max):.1f}°"
+            log.add(SafetyEvent("angle_limit", reason, cycle, trip=trip))
+            return False
+        if abs(s.theta_a) > lim.theta_a_max:
+            reason = f"|θ_a| = {math.degrees(abs(s.theta_a)):.1f}° beyond {math.degrees(lim.theta_a_max):.1f}°"
+            log.add(SafetyEvent("angle_limit", reason, cycle, trip=trip))
+            return False
+        theta_s = com_state(self.model, s.theta_p, s.theta_a, s.omega_p, s.omega_a).theta_s
+        if abs(theta_s) > lim.com_angle_max:
+            reason = f"|θ_s| = {math.degrees(abs(theta_s)):.1f}° beyond {math.degrees(lim.com_angle_max):.1f}°"
+            log.add(SafetyEvent("com_limit", reason, cycle, trip=trip))
+            return False
+        return True

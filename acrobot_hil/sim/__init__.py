@@ -1,0 +1,5 @@
+"""Offline simulation of the closed loop."""
+
+from acrobot_hil.sim.offline import Sample, SimResult, is_upright, simulate, tip_force_at, wrap_angle
+
+__all__ = ["Sample", "SimResult", "is_upright", "simulate", "tip_force_at", "wrap_angle"]

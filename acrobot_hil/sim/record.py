@@ -1,0 +1,39 @@
+"""Tap that logs an offline simulation to MCAP through the shared Recorder."""
+
+from __future__ import annotations
+
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control.base import Controller
+from acrobot_hil.dynamics import AcrobotModel, com_state
+from acrobot_hil.recorder import Recorder, topics
+from acrobot_hil.sim.offline import Sample
+
+
+class SimRecorderTap:
+    """Logs every ``decimation``-th control tick: state, command, CoM, disturbance."""
+
+    def __init__(self, recorder: Recorder, cfg: AcrobotConfig) -> None:
+        self._rec = recorder
+        self._model = AcrobotModel.from_params(cfg.plant)
+        self._decimation = max(1, round(cfg.sim.control_rate / cfg.sim.log_rate))
+        self._tick = 0
+
+    def __call__(self, sample: Sample, controller: Controller) -> None:
+        tick = self._tick
+        self._tick += 1
+        if tick % self._decimation:
+            return
+        t, s = sample.t, sample.measured
+        rec = self._rec
+        rec.log(topics.STATE, t, {"theta_p": s.theta_p, "theta_a": s.theta_a, "omega_p": s.omega_p, "omega_a": s.omega_a})
+        rec.log(topics.COMMAND, t, {"tau_a": sample.tau_a, "tau_raw": sample.tau_raw})
+        c = com_state(self._model, *sample.true)
+        # Only the Kapitza laws have virtual SIP inputs (eqs 27–28); others log null.
+        virtual = getattr(controller, "last_virtual", None)
+        t_s, r_s = (virtual.T_s, virtual.R_s) if virtual is not None else (None, None)
+        rec.log(
+            topics.COM,
+            t,
+            {"theta_s": c.theta_s, "r_s": c.r_s, "omega_s": c.omega_s, "r_dot": c.r_dot, "T_s": t_s, "R_s": r_s},
+        )
+        rec.log(topics.DISTURBANCE, t, {"fx": sample.fx, "fy": sample.fy})

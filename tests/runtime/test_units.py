@@ -1,0 +1,102 @@
+"""Joint conversion, torque scaling, stats, scheduling fallback and signal routing."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from acrobot_hil.command import TorqueScale
+from acrobot_hil.config.runtime import JointCalibration, Scheduling
+from acrobot_hil.dynamics import JointState
+from acrobot_hil.joint import JointConverter, JointScale
+from acrobot_hil.runtime.scheduling import setup_realtime, sleep_until
+from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
+from acrobot_hil.runtime.stats import CycleStats
+
+
+def test_joint_scale_sign_offset_and_inverse() -> None:
+    cal = JointCalibration(sign=-1, offset_deg=5.0)
+    j = JointScale.from_config(4096, cal)
+    assert j.angle(-1024) == pytest.approx(math.pi / 2 - math.radians(5.0))
+    assert j.rate(2048) == pytest.approx(-math.pi)
+    for angle in (-1.0, 0.0, 0.3, 2.5):
+        assert abs(j.angle(j.counts(angle)) - angle) <= j.rad_per_count / 2 + 1e-12
+    with pytest.raises(ValueError, match="counts_per_rev"):
+        JointScale.from_config(0, cal)
+
+
+def test_converter_quantises_to_the_encoder_resolution() -> None:
+    conv = JointConverter(JointScale(1 << 16), JointScale(1 << 14, sign=-1))
+    s = JointState(0.1234567, -0.7654321, 1.1111111, -2.2222222)
+    q = conv.quantise(s)
+    steps = (2 * math.pi / (1 << 16), 2 * math.pi / (1 << 14))
+    assert abs(q.theta_p - s.theta_p) <= steps[0] / 2 and q.theta_p != s.theta_p
+    assert abs(q.theta_a - s.theta_a) <= steps[1] / 2
+    assert abs(q.omega_a - s.omega_a) <= steps[1] / 2
+
+
+def test_torque_scale_rounds_saturates_and_rejects_nan() -> None:
+    ts = TorqueScale(rated_torque=50.0)
+    assert ts.resolution == 0.05
+    assert ts.to_permille(12.34) == 247
+    assert ts.to_permille(-12.34) == -247
+    assert ts.to_permille(1e9) == 32767 and ts.to_permille(-1e9) == -32768
+    assert ts.to_permille(math.nan) == 0
+    assert ts.to_newton_metre(247) == pytest.approx(12.35)
+    with pytest.raises(ValueError):
+        TorqueScale(0.0)
+
+
+def test_cycle_stats_percentiles_and_growth() -> None:
+    st = CycleStats(16)
+    for i in range(100):
+        st.record(i * 1000, 2 * i * 1000, miss=i in (50, 51, 99))
+    s = st.summary()
+    assert s.cycles == 100 and s.misses == 3
+    assert s.jitter.max == pytest.approx(99e-6)
+    assert s.latency.p50 == pytest.approx(float(np.percentile(2e-6 * np.arange(100), 50)))
+    assert st.consecutive_misses == 1
+    assert "deadline misses  3" in "\n".join(s.lines())
+
+
+def test_sleep_until_is_absolute() -> None:
+    start = time.monotonic_ns()
+    deadline = start + 3_000_000
+    sleep_until(deadline)
+    assert time.monotonic_ns() >= deadline
+    sleep_until(start)  # a past deadline returns at once
+    sleep_until(time.monotonic_ns() + 200_000, spin_ns=100_000)
+
+
+def test_realtime_fallback_warns_once_and_restores() -> None:
+    warnings: list[str] = []
+    before = (os.sched_getscheduler(0), os.sched_getaffinity(0))
+    rt = setup_realtime(Scheduling(cpu=4095, lock_memory=False, freeze_gc=True), warnings.append)
+    try:
+        assert len(warnings) == 1 and "CPU affinity 4095" in warnings[0]
+        assert "frozen GC" in rt.applied
+    finally:
+        rt.restore()
+    assert (os.sched_getscheduler(0), os.sched_getaffinity(0)) == before
+    assert setup_realtime(Scheduling(realtime=False), warnings.append).applied == []
+    assert len(warnings) == 1
+
+
+def test_signal_sets_stop_request_and_handlers_come_back() -> None:
+    old = signal.getsignal(signal.SIGTERM)
+    stop = StopRequest()
+    with stop_on_signals(stop):
+        os.kill(os.getpid(), signal.SIGTERM)
+        deadline = time.monotonic() + 2.0
+        while not stop.requested and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert stop.reason == "received SIGTERM" and not stop.urgent
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.01)
+        assert stop.urgent
+    assert signal.getsignal(signal.SIGTERM) is old
