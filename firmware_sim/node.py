@@ -27,7 +27,7 @@ from acrobot_hil.canopen.nmt import (
 from acrobot_hil.canopen.pdo import COB_ID_INVALID
 from firmware_sim.pdo_config import PdoConfig, PdoRuntime
 from firmware_sim.sdo_server import SdoServer
-from firmware_sim.store import ObjectStore, Refused
+from firmware_sim.store import ObjectStore, SdoRefusedError
 
 SendFn = Callable[[can.Message, str], None]  # (frame, kind: "pdo"|"emcy"|"heartbeat"|"sdo"|"bootup")
 
@@ -96,10 +96,10 @@ class Node:
 
     # ---- overridables --------------------------------------------------------------------------------------
     def apply_deployment(self) -> None:
-        """Write the configured (stored) values over the EDS defaults after a reset."""
+        """Write the configured communication values (0x1000-0x1FFF) over the EDS defaults."""
 
     def on_reset_application(self) -> None:
-        """Reset node: application state back to power-on."""
+        """Reset node: application state and configured application values (0x2000-) back to power-on."""
 
     def on_leave_operational(self) -> None:
         """NMT took the node out of OPERATIONAL."""
@@ -165,7 +165,7 @@ class Node:
         self.nmt_state = NmtState.BOOTUP
         self._send(bootup_message(self.node_id), "bootup")
         self.nmt_state = NmtState.PRE_OPERATIONAL
-        self._next_heartbeat = now
+        self._next_heartbeat = now + self.store.get_int(HB_PRODUCER) / 1000.0  # first one a period after boot-up
 
     def on_nmt(self, command: NmtCommand, now: float) -> None:
         was = self.nmt_state
@@ -213,7 +213,7 @@ class Node:
                 continue
             other_node, other_ms = decode_heartbeat_consumer_entry(self.store.get_int(HB_CONSUMER, other))
             if node != 0 and ms != 0 and other_node == node and other_ms != 0:
-                raise Refused(0x06040043)  # the same node monitored twice
+                raise SdoRefusedError(0x06040043)  # the same node monitored twice
         self.store.set(index, sub, value)
         self._rebuild_monitors()
 
@@ -274,7 +274,7 @@ class Node:
         for entry, value in zip(rt.pdo_map.entries, values, strict=True):
             try:
                 self.store.write_value(entry.index, entry.subindex, value)
-            except Refused:
+            except SdoRefusedError:
                 self.counters.malformed += 1  # out-of-range value in a PDO: no abort channel, count it
 
     def on_sync(self, counter: int | None, now: float) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 
 from acrobot_hil.canopen.pdo import COB_ID_INVALID, DataType, PdoEntry, PdoMap, decode_mapping_value
 from acrobot_hil.canopen.sdo import SdoAbortCode
-from firmware_sim.store import ObjectStore, Refused, Value
+from firmware_sim.store import ObjectStore, SdoRefusedError, Value
 
 RPDO_COMM, RPDO_MAP, TPDO_COMM, TPDO_MAP = 0x1400, 0x1600, 0x1800, 0x1A00
 
@@ -43,16 +43,14 @@ def _entry_from_value(store: ObjectStore, value: int, receive: bool) -> PdoEntry
     index, sub, bits = decode_mapping_value(value)
     try:
         var = store.variable(index, sub)
-    except Refused:
-        raise Refused(SdoAbortCode.OBJECT_DOES_NOT_EXIST) from None
-    if not var.pdo_mappable or len(var) != bits or (receive and not var.writable) or (
-        not receive and not var.readable
-    ):
-        raise Refused(SdoAbortCode.NOT_MAPPABLE)
+    except SdoRefusedError:
+        raise SdoRefusedError(SdoAbortCode.OBJECT_DOES_NOT_EXIST) from None
+    if not var.pdo_mappable or len(var) != bits or (receive and not var.writable) or (not receive and not var.readable):
+        raise SdoRefusedError(SdoAbortCode.NOT_MAPPABLE)
     try:
         dtype = DataType(var.data_type)
     except ValueError:
-        raise Refused(SdoAbortCode.NOT_MAPPABLE) from None
+        raise SdoRefusedError(SdoAbortCode.NOT_MAPPABLE) from None
     return PdoEntry(index, sub, dtype)
 
 
@@ -81,13 +79,13 @@ class PdoConfig:
             old = self.store.get_int(index, 1)
             old_valid, new_valid = not old & COB_ID_INVALID, not value & COB_ID_INVALID
             if value & (1 << 29):
-                raise Refused(SdoAbortCode.INVALID_VALUE)  # 29-bit ids not supported
+                raise SdoRefusedError(SdoAbortCode.INVALID_VALUE)  # 29-bit ids not supported
             if old_valid and new_valid and (old & 0x7FF) != (value & 0x7FF):
-                raise Refused(SdoAbortCode.INVALID_VALUE)
+                raise SdoRefusedError(SdoAbortCode.INVALID_VALUE)
             if new_valid and not old_valid:
                 self._check_mapping(index - RPDO_COMM + RPDO_MAP if index < TPDO_COMM else index - TPDO_COMM + TPDO_MAP)
         elif sub == 2 and not (value <= 240 or value in (254, 255)):
-            raise Refused(SdoAbortCode.INVALID_VALUE)
+            raise SdoRefusedError(SdoAbortCode.INVALID_VALUE)
         self.dirty = True
 
     def _pdo_valid(self, map_index: int) -> bool:
@@ -101,19 +99,19 @@ class PdoConfig:
         for i in range(1, n + 1):
             bits += _entry_from_value(self.store, self.store.get_int(map_index, i), receive).bits
         if bits > 64:
-            raise Refused(SdoAbortCode.PDO_LENGTH_EXCEEDED)
+            raise SdoRefusedError(SdoAbortCode.PDO_LENGTH_EXCEEDED)
 
     def _map_hook(self, index: int, sub: int, value: Value) -> None:
         assert isinstance(value, int)
         if self._pdo_valid(index):
-            raise Refused(SdoAbortCode.UNSUPPORTED_ACCESS)
+            raise SdoRefusedError(SdoAbortCode.UNSUPPORTED_ACCESS)
         if sub == 0:
             if value > 8:
-                raise Refused(SdoAbortCode.VALUE_TOO_HIGH)
+                raise SdoRefusedError(SdoAbortCode.VALUE_TOO_HIGH)
             self._check_mapping(index, value)
         else:
             if self.store.get_int(index, 0) != 0:
-                raise Refused(SdoAbortCode.UNSUPPORTED_ACCESS)
+                raise SdoRefusedError(SdoAbortCode.UNSUPPORTED_ACCESS)
             if value != 0:
                 _entry_from_value(self.store, value, index < TPDO_MAP)
         self.dirty = True
@@ -151,7 +149,7 @@ class PdoConfig:
                     for i in range(1, self.store.get_int(mapi, 0) + 1):
                         entries.append(_entry_from_value(self.store, self.store.get_int(mapi, i), kind == "rpdo"))
                     pdo_map = PdoMap(entries)
-                except (Refused, ValueError):
+                except (SdoRefusedError, ValueError):
                     continue  # an unusable mapping makes the PDO inactive
                 od: Any = self.store.od
                 obj = od[comm]

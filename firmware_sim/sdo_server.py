@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 from acrobot_hil.canopen import sdo
 from acrobot_hil.canopen.sdo import SdoAbortCode
-from firmware_sim.store import ObjectStore, Refused
+from firmware_sim.store import ObjectStore, SdoRefusedError
 
 
 class SdoServer:
@@ -67,7 +67,7 @@ class SdoServer:
         self._mode = None
         try:
             raw = self.store.sdo_read(index, sub)
-        except Refused as r:
+        except SdoRefusedError as r:
             self._abort(index, sub, r.code)
             return
         if 1 <= len(raw) <= 4:
@@ -98,7 +98,7 @@ class SdoServer:
         if frame.expedited:
             try:
                 self.store.sdo_write(index, sub, frame.data)
-            except Refused as r:
+            except SdoRefusedError as r:
                 self._abort(index, sub, r.code)
                 return
             self._send(sdo.download_response(index, sub))
@@ -106,8 +106,8 @@ class SdoServer:
         try:
             var = self.store.variable(index, sub)
             if not var.writable:
-                raise Refused(SdoAbortCode.READ_ONLY)
-        except Refused as r:
+                raise SdoRefusedError(SdoAbortCode.READ_ONLY)
+        except SdoRefusedError as r:
             self._abort(index, sub, r.code)
             return
         self._mode, self._index, self._sub = "download", index, sub
@@ -132,7 +132,7 @@ class SdoServer:
                 return
             try:
                 self.store.sdo_write(self._index, self._sub, bytes(self._buf))
-            except Refused as r:
+            except SdoRefusedError as r:
                 self._abort(self._index, self._sub, r.code)
                 return
         self._send(sdo.download_segment_response(frame.toggle))

@@ -4,7 +4,7 @@ The ``canopen`` library provides the dictionary (EDS parsing, data types,
 access types, limits, value encoding). This store keeps the live values and
 enforces, on every SDO access, the checks a real device makes: object and
 sub-index exist, access type, length, value range; object-specific rules come
-from write hooks that raise ``Refused`` with the right abort code.
+from write hooks that raise ``SdoRefusedError`` with the right abort code.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from acrobot_hil.canopen.sdo import SdoAbortCode
 Value = int | float | str | bytes
 
 
-class Refused(Exception):
+class SdoRefusedError(Exception):
     """An access is refused with SDO abort ``code``."""
 
     def __init__(self, code: int) -> None:
@@ -28,7 +28,7 @@ class Refused(Exception):
 
 
 ReadHook = Callable[[], Value]
-WriteHook = Callable[[int, int, Value], None]  # (index, subindex, new value); raise Refused to refuse
+WriteHook = Callable[[int, int, Value], None]  # (index, subindex, new value); raise SdoRefusedError to refuse
 
 
 class ObjectStore:
@@ -40,16 +40,16 @@ class ObjectStore:
         self.reset_range(0x0000, 0xFFFF)
 
     def variable(self, index: int, subindex: int) -> Any:
-        """The ``ODVariable``; raises ``Refused`` with the CiA 301 code when absent."""
+        """The ``ODVariable``; raises ``SdoRefusedError`` with the CiA 301 code when absent."""
         if index not in self.od:
-            raise Refused(SdoAbortCode.OBJECT_DOES_NOT_EXIST)
+            raise SdoRefusedError(SdoAbortCode.OBJECT_DOES_NOT_EXIST)
         obj = self.od[index]
         if isinstance(obj, odmod.ODVariable):
             if subindex != 0:
-                raise Refused(SdoAbortCode.SUBINDEX_DOES_NOT_EXIST)
+                raise SdoRefusedError(SdoAbortCode.SUBINDEX_DOES_NOT_EXIST)
             return obj
         if subindex not in obj:
-            raise Refused(SdoAbortCode.SUBINDEX_DOES_NOT_EXIST)
+            raise SdoRefusedError(SdoAbortCode.SUBINDEX_DOES_NOT_EXIST)
         return obj[subindex]
 
     def reset_range(self, lo: int, hi: int) -> None:
@@ -81,25 +81,25 @@ class ObjectStore:
     def sdo_read(self, index: int, subindex: int) -> bytes:
         var = self.variable(index, subindex)
         if not var.readable:
-            raise Refused(SdoAbortCode.WRITE_ONLY)
+            raise SdoRefusedError(SdoAbortCode.WRITE_ONLY)
         value = self.get(index, subindex)
         try:
             return bytes(var.encode_raw(value))
         except (ValueError, TypeError):
-            raise Refused(SdoAbortCode.GENERAL_ERROR) from None
+            raise SdoRefusedError(SdoAbortCode.GENERAL_ERROR) from None
 
     def sdo_write(self, index: int, subindex: int, data: bytes) -> None:
         var = self.variable(index, subindex)
         if not var.writable:
-            raise Refused(SdoAbortCode.READ_ONLY)
+            raise SdoRefusedError(SdoAbortCode.READ_ONLY)
         if var.data_type in odmod.NUMBER_TYPES:
             need = len(var) // 8
             if len(data) != need:
-                raise Refused(SdoAbortCode.LENGTH_TOO_HIGH if len(data) > need else SdoAbortCode.LENGTH_TOO_LOW)
+                raise SdoRefusedError(SdoAbortCode.LENGTH_TOO_HIGH if len(data) > need else SdoAbortCode.LENGTH_TOO_LOW)
         try:
             value: Value = var.decode_raw(data)
         except Exception:
-            raise Refused(SdoAbortCode.LENGTH_MISMATCH) from None
+            raise SdoRefusedError(SdoAbortCode.LENGTH_MISMATCH) from None
         self.write_value(index, subindex, value, var)
 
     def write_value(self, index: int, subindex: int, value: Value, var: Any = None) -> None:
@@ -108,10 +108,10 @@ class ObjectStore:
             var = self.variable(index, subindex)
         if isinstance(value, int | float):
             if var.min is not None and value < var.min:
-                raise Refused(SdoAbortCode.VALUE_TOO_LOW)
+                raise SdoRefusedError(SdoAbortCode.VALUE_TOO_LOW)
             if var.max is not None and value > var.max:
-                raise Refused(SdoAbortCode.VALUE_TOO_HIGH)
+                raise SdoRefusedError(SdoAbortCode.VALUE_TOO_HIGH)
         hook = self.write_hooks.get(index)
         if hook is not None:
-            hook(index, subindex, value)  # may raise Refused
+            hook(index, subindex, value)  # may raise SdoRefusedError
         self.values[(index, subindex)] = value

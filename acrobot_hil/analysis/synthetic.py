@@ -25,7 +25,7 @@ TorqueLaw = Callable[[JointState, float], float]
 ForceLaw = Callable[[float], tuple[float, float]]
 
 
-def lqr_law(model: AcrobotModel, q: tuple[float, ...] = (100.0, 100.0, 10.0, 10.0), r: float = 0.01) -> TorqueLaw:
+def lqr_law(model: AcrobotModel, q: tuple[float, ...] = (1000.0, 100.0, 100.0, 10.0), r: float = 1.0) -> TorqueLaw:
     """τ_a = −K x from the upright linearisation (central differences of ``accelerations``)."""
     eps = 1e-6
     a = np.zeros((4, 4))
@@ -34,8 +34,8 @@ def lqr_law(model: AcrobotModel, q: tuple[float, ...] = (100.0, 100.0, 10.0, 10.
     for j in range(4):
         dx = np.zeros(4)
         dx[j] = eps
-        hi = accelerations(model, *dx, 0.0)
-        lo = accelerations(model, *(-dx), 0.0)
+        hi = accelerations(model, dx[0], dx[1], dx[2], dx[3], 0.0)
+        lo = accelerations(model, -dx[0], -dx[1], -dx[2], -dx[3], 0.0)
         a[2, j], a[3, j] = (hi[0] - lo[0]) / (2 * eps), (hi[1] - lo[1]) / (2 * eps)
     hi = accelerations(model, 0.0, 0.0, 0.0, 0.0, eps)
     lo = accelerations(model, 0.0, 0.0, 0.0, 0.0, -eps)
@@ -72,7 +72,7 @@ def simulate_to_log(
     cfg: AcrobotConfig,
     duration: float,
     torque: TorqueLaw,
-    initial: JointState = JointState(0.05, 0.0, 0.0, 0.0),
+    initial: JointState | None = None,
     rate_hz: float = 1000.0,
     force: ForceLaw | None = None,
     run_topics: bool = False,
@@ -86,7 +86,7 @@ def simulate_to_log(
     model = AcrobotModel.from_params(cfg.plant)
     dt = 1.0 / rate_hz
     n = round(duration * rate_hz)
-    s = initial
+    s = initial if initial is not None else JointState(0.01, 0.0, 0.0, 0.0)
     meta = RunMetadata.collect(command=command, rate_hz=rate_hz)
     limit = cfg.limits.torque
     with Recorder.open(path, meta, cfg, queue_size=1 << 20) as rec:
@@ -105,16 +105,33 @@ def simulate_to_log(
             )
             rec.log(topics.DISTURBANCE, t, {"fx": fx, "fy": fy})
             if run_topics:
-                rec.log(topics.LOOP_TIMING, t, {"cycle": i, "wakeup_jitter": 2e-5, "sync_to_rpdo": 3e-4, "deadline_miss": False})
+                rec.log(
+                    topics.LOOP_TIMING,
+                    t,
+                    {"cycle": i, "wakeup_jitter": 2e-5, "sync_to_rpdo": 3e-4, "deadline_miss": False},
+                )
                 rec.log(
                     topics.DRIVE_STATUS,
                     t,
-                    {"statusword": 0x0237, "state": "OPERATION_ENABLED", "mode_display": 10, "torque_actual": tau, "emcy_code": None},
+                    {
+                        "statusword": 0x0237,
+                        "state": "OPERATION_ENABLED",
+                        "mode_display": 10,
+                        "torque_actual": tau,
+                        "emcy_code": None,
+                    },
                 )
                 rec.log(
                     topics.CAN_FRAMES,
                     t,
-                    {"arbitration_id": 0x80, "is_extended": False, "dlc": 0, "data": "", "direction": "tx", "bus_time": t},
+                    {
+                        "arbitration_id": 0x80,
+                        "is_extended": False,
+                        "dlc": 0,
+                        "data": "",
+                        "direction": "tx",
+                        "bus_time": t,
+                    },
                 )
             s = advance(model, s, tau, dt, dt, fx, fy)
             if rec.pending > 200_000:  # a generator, not a real-time loop: wait rather than drop

@@ -19,6 +19,7 @@ class EmcyCode(IntEnum):
     CONTINUOUS_OVERCURRENT = 0x2310  # CiA 402
     SHORT_CIRCUIT = 0x2320
     DC_LINK_OVERVOLTAGE = 0x3210
+    SOFTWARE = 0x6100  # internal software error
     POSITION_SENSOR = 0x7305  # CiA 402 incremental sensor 1 fault
     COMMUNICATION = 0x8100
     CAN_OVERRUN = 0x8110

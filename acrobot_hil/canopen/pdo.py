@@ -19,6 +19,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
+from acrobot_hil.config.bus import parse_entry_spec
+
+__all__ = [
+    "COB_ID_INVALID",
+    "COB_ID_NO_RTR",
+    "DataType",
+    "PdoEntry",
+    "PdoMap",
+    "decode_mapping_value",
+    "mapping_value",
+    "parse_entry_spec",
+]
+
 COB_ID_INVALID = 1 << 31
 COB_ID_NO_RTR = 1 << 30
 
@@ -104,17 +117,3 @@ class PdoMap:
     def __repr__(self) -> str:
         inner = ", ".join(f"0x{e.index:04X}:{e.subindex:02X}/{e.bits}" for e in self.entries)
         return f"PdoMap({inner})"
-
-
-def parse_entry_spec(spec: str) -> tuple[int, int]:
-    """``"0x6041"`` or ``"0x6041:00"`` (hex) → (index, subindex)."""
-    text = spec.strip()
-    idx_text, _, sub_text = text.partition(":")
-    try:
-        index = int(idx_text, 16)
-        sub = int(sub_text, 16) if sub_text else 0
-    except ValueError:
-        raise ValueError(f"PDO entry {spec!r} is not INDEX[:SUB] in hex, e.g. 0x6041 or 0x6030:01") from None
-    if not (0 <= index <= 0xFFFF and 0 <= sub <= 0xFF):
-        raise ValueError(f"PDO entry {spec!r} out of range")
-    return index, sub

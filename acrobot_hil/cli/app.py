@@ -20,10 +20,28 @@ app = typer.Typer(
 app.add_typer(config_app, name="config")
 
 # --- command registrations (one line each, owned by the module named) ---
+from acrobot_hil.cli.analyze_cmd import analyze  # noqa: E402
+
+app.command("analyze")(analyze)
+from acrobot_hil.cli.audit_cmd import audit  # noqa: E402
+
+app.command("audit")(audit)
+from acrobot_hil.cli.log_cmd import log_app  # noqa: E402
+
+app.add_typer(log_app, name="log")
 from acrobot_hil.cli.sim_cmd import reproduce, sim  # noqa: E402
 
 app.command("sim")(sim)
 app.command("reproduce")(reproduce)
+from acrobot_hil.cli.run_cmd import run  # noqa: E402
+
+app.command("run")(run)
+from acrobot_hil.cli.roa_cmd import roa  # noqa: E402
+
+app.command("roa")(roa)
+from acrobot_hil.cli.robust_cmd import robust  # noqa: E402
+
+app.command("robust")(robust)
 
 
 def _version_callback(value: bool) -> None:
@@ -34,7 +52,9 @@ def _version_callback(value: bool) -> None:
 
 @app.callback()
 def _root(
-    version: bool = typer.Option(False, "--version", callback=_version_callback, is_eager=True, help="Print the version."),
+    version: bool = typer.Option(
+        False, "--version", callback=_version_callback, is_eager=True, help="Print the version."
+    ),
 ) -> None:
     """Hardware-in-the-loop balance control of an Acrobot over CANopen (CiA-402)."""
 

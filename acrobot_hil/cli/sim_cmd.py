@@ -15,7 +15,9 @@ from acrobot_hil.sim.run import run_logged_sim, summary_lines
 
 
 def sim(
-    config: Annotated[Path | None, typer.Option("--config", "-c", help="Config file (default configs/paper.yaml).")] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", "-c", help="Config file (default configs/paper.yaml).")
+    ] = None,
     theta_p_deg: Annotated[float | None, typer.Option(help="Initial passive angle (deg).")] = None,
     theta_a_deg: Annotated[float | None, typer.Option(help="Initial active angle (deg).")] = None,
     controller: Annotated[str | None, typer.Option(help=f"Controller: {'|'.join(CONTROLLER_KINDS)}.")] = None,
@@ -51,7 +53,9 @@ def sim(
 
 
 def reproduce(
-    config: Annotated[Path | None, typer.Option("--config", "-c", help="Base config (default configs/paper.yaml).")] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", "-c", help="Base config (default configs/paper.yaml).")
+    ] = None,
     out_dir: Annotated[Path, typer.Option(help="Where the logs, plots and table go.")] = Path("logs/paper"),
     controllers: Annotated[str, typer.Option(help="Comma-separated controllers.")] = "kapitza-literal,kapitza,lqr",
 ) -> None:
@@ -62,7 +66,9 @@ def reproduce(
     kinds = tuple(k.strip() for k in controllers.split(",") if k.strip())
     unknown = [k for k in kinds if k not in CONTROLLER_KINDS]
     if unknown or not kinds:
-        fail(f"--controllers: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(CONTROLLER_KINDS)}")
+        fail(
+            f"--controllers: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(CONTROLLER_KINDS)}"
+        )
     rows = run_cases(resolve_config(config), kinds, out_dir)
     table = markdown_table(rows)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -12,8 +12,22 @@ from typing import Annotated, Literal
 
 from pydantic import Field, PositiveFloat, field_validator, model_validator
 
-from acrobot_hil.canopen.pdo import parse_entry_spec
 from acrobot_hil.config.models import StrictModel
+
+
+def parse_entry_spec(spec: str) -> tuple[int, int]:
+    """``"0x6041"`` or ``"0x6041:00"`` (hex) → (index, subindex)."""
+    text = spec.strip()
+    idx_text, _, sub_text = text.partition(":")
+    try:
+        index = int(idx_text, 16)
+        sub = int(sub_text, 16) if sub_text else 0
+    except ValueError:
+        raise ValueError(f"PDO entry {spec!r} is not INDEX[:SUB] in hex, e.g. 0x6041 or 0x6030:01") from None
+    if not (0 <= index <= 0xFFFF and 0 <= sub <= 0xFF):
+        raise ValueError(f"PDO entry {spec!r} out of range")
+    return index, sub
+
 
 NodeId = Annotated[int, Field(ge=1, le=127)]
 PdoSpec = tuple[str, ...]

@@ -61,4 +61,7 @@ class EmulatorConfig(StrictModel):
     lockstep_sync_timeout_s: PositiveFloat = Field(
         default=0.5, description="Lockstep only: wall-clock SYNC-loss watchdog while operation is enabled (s)."
     )
+    hold_until_enabled: bool = Field(
+        default=True, description="Hold the plant at its initial state until the drive first enables operation."
+    )
     truth_frames: bool = Field(default=True, description="Publish ground truth on COB-IDs 0x7A0..0x7A2.")

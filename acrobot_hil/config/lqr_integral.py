@@ -21,10 +21,10 @@ class LqrIntegralGains(_Strict):
     until the CoM leans far enough that gravity cancels the push about the base.
     """
 
-    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 100.0, 10.0, 10.0)
-    q_integral: NonNegFloat = Field(default=200.0, description="Weight on ∫θ_p dt (1/(rad² s²)).")
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (1000.0, 100.0, 10.0, 10.0)
+    q_integral: NonNegFloat = Field(default=1000.0, description="Weight on ∫θ_p dt (1/(rad² s²)).")
     r: PositiveFloat = 0.01
-    integral_limit: PositiveFloat = Field(default=0.5, description="Clamp on |∫θ_p dt| (rad·s), anti-windup.")
+    integral_limit: PositiveFloat = Field(default=2.0, description="Clamp on |∫θ_p dt| (rad·s), anti-windup.")
     torque_limit: PositiveFloat | None = Field(
         default=150.0,
         description="Torque (N·m) above which the integrator stops (conditional integration); None = limits.torque.",

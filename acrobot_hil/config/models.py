@@ -129,7 +129,7 @@ class LqrWeights(StrictModel):
     """Diagonal LQR weights on (θ_p, θ_a, θ̇_p, θ̇_a) and on τ_a."""
 
     q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 100.0, 10.0, 10.0)
-    r: PositiveFloat = 0.01
+    r: PositiveFloat = 1.0
     discrete: bool = Field(
         default=False,
         description="Design on the zero-order-hold discretisation at sim.control_rate (discrete ARE).",
@@ -143,8 +143,8 @@ class PflGains(StrictModel):
     PFL-reduced system (θ̈_a = v, passive joint driven through the coupling), with these weights.
     """
 
-    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 10.0, 10.0, 1.0)
-    r: PositiveFloat = Field(default=0.01, description="Weight on v (rad/s²)².")
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (100.0, 100.0, 10.0, 10.0)
+    r: PositiveFloat = Field(default=1.0, description="Weight on v (rad/s²)².")
     v_limit: PositiveFloat = Field(default=200.0, description="Clamp on the commanded θ̈_a (rad/s²).")
 
 
@@ -232,6 +232,7 @@ class SimSettings(StrictModel):
 
 
 # Section modules import StrictModel/PlantParams from this (then partly loaded) module, so they come last.
+from acrobot_hil.config.audit import AuditLimits  # noqa: E402
 from acrobot_hil.config.bus import BusConfig  # noqa: E402
 from acrobot_hil.config.emulator import EmulatorConfig  # noqa: E402
 from acrobot_hil.config.runtime import RuntimeConfig  # noqa: E402
@@ -247,6 +248,7 @@ class AcrobotConfig(StrictModel):
     bus: BusConfig = BusConfig()
     emulator: EmulatorConfig = EmulatorConfig()
     runtime: RuntimeConfig = RuntimeConfig()
+    audit: AuditLimits = AuditLimits()
 
     @property
     def controller_model(self) -> PlantParams:

@@ -68,7 +68,19 @@ class RuntimeConfig(StrictModel):
         lt=1.0,
         description="Wall clock: fraction of the period to wait for the TPDOs after SYNC.",
     )
-    lockstep_tpdo_wait: PositiveFloat = Field(default=1.0, description="Lockstep: wait for the TPDOs (s).")
+    lockstep_tpdo_wait: PositiveFloat = Field(
+        default=1.0, description="Lockstep: wait for the first TPDO after SYNC (s); also the wait while stopping."
+    )
+    lockstep_tpdo_gap: PositiveFloat = Field(
+        default=0.05,
+        description="Lockstep: once one TPDO of a SYNC is in, wait at most this long (s) for the others "
+        "(the nodes send them in one burst, so a longer gap means a lost frame).",
+    )
+    max_angle_step: PositiveFloat = Field(
+        default=0.05,
+        description="Plausibility: largest change (rad) of a joint angle in one cycle beyond what its rate "
+        "explains; a larger jump is an encoder glitch, and the sample is not used.",
+    )
     tpdo_timeout_cycles: PositiveInt = Field(
         default=3, description="Consecutive cycles without a fresh TPDO from a node before a quick stop."
     )

@@ -29,6 +29,15 @@ Interpretation choices (config field in ``controller.kapitza``; literal reading 
 * ``kapitza`` only, ``posture``: θ_sdes += clamp(k_a θ_a + d_a θ̇_a + k_p θ_p + d_p θ̇_p, ±limit).
   ``kapitza-literal`` forces every literal reading above and ignores ``posture``.
 
+Why the posture loop. With eq. 26 the closed loop linearised at upright has eigenvalues
+{−57.1, −0.94, 0, 0}: neither the posture nor the angular momentum about the base is regulated
+at first order (and the radial channel is singular at θ_a = 0). From Fig. 3 the literal law keeps
+|θ_s| < 3° but the Acrobot folds (|θ_a| up to 160°, r_s down to 0.51 m) and never settles. The
+default ``kapitza`` keeps every other reading literal and only feeds θ_a and θ̇_a into θ_sdes
+(k_a = −0.009, d_a = −0.023: the minimiser of the linearised spectral abscissa, slowest mode
+−0.39 1/s); that is the fewest added terms we found that make upright exponentially stable.
+The dimensional options neither are needed nor widen the basin, so they stay at "literal".
+
 Two implementations of the same law: :func:`kapitza_torque` (scalar ``math`` on floats with the
 algebra simplified by the identities P ≡ 1, C_pxs − C_pyc ≡ 0 and closed forms of A and O; the
 1 kHz hot path) and ``kapitza_law.terms`` (term by term as printed, numpy; ``torque_batch``).
@@ -42,11 +51,12 @@ from typing import NamedTuple
 import numpy as np
 
 from acrobot_hil.config.models import AcrobotConfig
-from acrobot_hil.control.batch import BatchController
+from acrobot_hil.control.batch import BatchController, wrap
 from acrobot_hil.control.kapitza_law import KapitzaLaw, terms
 from acrobot_hil.dynamics.state import JointState
 
 _sin, _cos, _sqrt, _atan2 = math.sin, math.cos, math.sqrt, math.atan2
+_wrap = wrap
 
 
 class VirtualInputs(NamedTuple):
@@ -177,7 +187,8 @@ def kapitza_torque(c: _Fast, tp: float, ta: float, wp: float, wa: float) -> tupl
     # Eqs 27–28.
     th_des = c.th_des
     if c.posture:
-        d = c.pka * ta + c.pda * wa + c.pkp * tp + c.pdp * wp
+        # Wrapped so that a full turn of either joint does not change the posture command.
+        d = c.pka * _wrap(ta) + c.pda * wa + c.pkp * _wrap(tp) + c.pdp * wp
         th_des += c.plim if d > c.plim else (-c.plim if d < -c.plim else d)
     T = -c.kpt * (th - th_des) - c.kdt * om
     R = -c.kpr * (r - c.r_des) - c.kdr * rd

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from acrobot_hil.config.models import KapitzaGains, PlantParams
+from acrobot_hil.control.batch import wrap_array
 from acrobot_hil.dynamics import AcrobotModel, bias, com_state, extended_com_radius, mass_matrix
 from acrobot_hil.dynamics.model import friction_torques
 
@@ -158,7 +159,9 @@ def terms(law: KapitzaLaw, theta_p: Arr, theta_a: Arr, omega_p: Arr, omega_a: Ar
     G = ms * law.model.g * c_s + law.centripetal_sign * ms * r_s * omega_s**2
 
     # Eqs 27–28 (θ_sdes gets the optional posture term).
-    posture = (law.posture_k_a * ta + law.posture_d_a * wa + law.posture_k_p * tp + law.posture_d_p * wp) + 0.0 * tp
+    # Wrapped so that a full turn of either joint does not change the posture command.
+    posture = law.posture_k_a * wrap_array(ta) + law.posture_d_a * wa + law.posture_k_p * wrap_array(tp)
+    posture = posture + law.posture_d_p * wp
     theta_sdes = law.theta_des + np.clip(posture, -law.posture_limit, law.posture_limit)
     T_s = -law.k_p_theta * (theta_s - theta_sdes) - law.k_d_theta * omega_s
     R_s = -law.k_p_r * (r_s - law.r_des) - law.k_d_r * r_dot

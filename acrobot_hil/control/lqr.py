@@ -2,7 +2,7 @@
 
 The gain comes from the continuous-time ARE (``scipy.linalg.solve_continuous_are``) by default.
 With ``lqr.discrete`` it comes from the discrete ARE of the zero-order-hold discretisation at
-``sim.control_rate``; at 1 kHz the two gains differ by well under 1 % for the section IV plant
+``sim.control_rate``; at 1 kHz the two gains differ by about 1 % for the section IV plant
 (the closed-loop poles are ~100× slower than the sample rate), so the default is continuous.
 """
 

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 from scipy.linalg import solve_continuous_are
 
 from acrobot_hil.config.models import AcrobotConfig, PlantParams
-from acrobot_hil.control.base import Controller
+from acrobot_hil.control.batch import BatchController
 from acrobot_hil.dynamics import AcrobotModel, JointState, accelerations
 
 _TWO_PI = 2.0 * math.pi
@@ -69,7 +69,7 @@ def _wrap(a: Any) -> Any:
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-class LqrIntegralController(Controller):
+class LqrIntegralController(BatchController):
     """``kind: lqr-integral``. Holds one integrator per case, so it is stateful: ``reset()`` between runs."""
 
     name = "lqr-integral"
@@ -102,7 +102,7 @@ class LqrIntegralController(Controller):
         if abs(u) <= self.torque_limit:
             z = min(self.integral_limit, max(-self.integral_limit, z + tp * dt))
         self._z = z
-        return u
+        return float(u)
 
     def torque_batch(self, state: JointState, t: float) -> NDArray[np.float64]:
         k0, k1, k2, k3, k4 = self.k

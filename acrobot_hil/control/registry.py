@@ -8,6 +8,7 @@ from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.batch import BatchController
 from acrobot_hil.control.kapitza import KapitzaController, KapitzaLiteralController
 from acrobot_hil.control.lqr import LqrController
+from acrobot_hil.control.lqr_integral import LqrIntegralController
 from acrobot_hil.control.pfl import PflController
 from acrobot_hil.control.zero import ZeroController
 
@@ -17,6 +18,7 @@ CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "lqr": LqrController,
     "pfl": PflController,
     "none": ZeroController,
+    "lqr-integral": LqrIntegralController,
 }
 CONTROLLER_KINDS: tuple[str, ...] = tuple(CONTROLLERS)
 

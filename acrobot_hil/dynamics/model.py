@@ -110,9 +110,7 @@ def mass_matrix(m: AcrobotModel, theta_a: Num, xp: ModuleType = math) -> MassMat
     return MassMatrix(m.a_pp + 2.0 * m.a_c * c_a, m.a_pa + m.a_c * c_a, m.a_aa + 0.0 * c_a)
 
 
-def bias(
-    m: AcrobotModel, theta_p: Num, theta_a: Num, omega_p: Num, omega_a: Num, xp: ModuleType = math
-) -> Bias:
+def bias(m: AcrobotModel, theta_p: Num, theta_a: Num, omega_p: Num, omega_a: Num, xp: ModuleType = math) -> Bias:
     h = m.a_c * xp.sin(theta_a)
     s_pa = xp.sin(theta_p + theta_a)
     b_p = -h * (2.0 * omega_p * omega_a + omega_a * omega_a) - m.grav_p * xp.sin(theta_p) - m.grav_a * s_pa
@@ -183,7 +181,5 @@ def potential_energy(m: AcrobotModel, theta_p: Num, theta_a: Num, xp: ModuleType
     return m.grav_p * xp.cos(theta_p) + m.grav_a * xp.cos(theta_p + theta_a)
 
 
-def total_energy(
-    m: AcrobotModel, theta_p: Num, theta_a: Num, omega_p: Num, omega_a: Num, xp: ModuleType = math
-) -> Num:
+def total_energy(m: AcrobotModel, theta_p: Num, theta_a: Num, omega_p: Num, omega_a: Num, xp: ModuleType = math) -> Num:
     return kinetic_energy(m, theta_a, omega_p, omega_a, xp) + potential_energy(m, theta_p, theta_a, xp)

@@ -19,10 +19,15 @@ from __future__ import annotations
 
 import io
 import json
+import multiprocessing
 import os
+import re
 import struct
+import threading
+import warnings
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -42,6 +47,7 @@ from acrobot_hil.recorder.metadata import (
     RUN_METADATA_NAME,
     RunMetadata,
 )
+from acrobot_hil.recorder.topics import SPECS
 
 MAGIC = b"\x89MCAP0\r\n"
 RECORD_SIZE_LIMIT = 64 << 20  # bytes; our writer's records are ~1 MiB
@@ -169,6 +175,9 @@ class LogReader:
         self.info = LogInfo(path=self.path, size=size)
         self.schemas: dict[int, Schema] = {}
         self.channel_encoding: dict[int, str] = {}
+        self.channel_records: dict[int, Channel] = {}
+        self.attachment_records: list[Attachment] = []
+        self.metadata_records: list[Metadata] = []
 
     # -- framing ----------------------------------------------------------------------
 
@@ -220,6 +229,7 @@ class LogReader:
 
     def _on_metadata(self, body: bytes) -> None:
         rec = Metadata.read(_stream(body))
+        self.metadata_records.append(rec)
         info = self.info
         info.metadata[rec.name] = dict(rec.metadata)
         if rec.name == RUN_METADATA_NAME:
@@ -241,6 +251,7 @@ class LogReader:
             info.recorder = dict(rec.metadata)
 
     def _on_channel(self, ch: Channel) -> None:
+        self.channel_records[ch.id] = ch
         self.info.channels[ch.id] = ch.topic
         self.channel_encoding[ch.id] = ch.message_encoding
 
@@ -263,11 +274,17 @@ class LogReader:
             pos = body_end
         return pos
 
-    def batches(self) -> Iterator[_ChunkBatch]:
-        """Yield every readable chunk (and unchunked message) in file order."""
+    def batches(self, part: int = 0, nparts: int = 1) -> Iterator[_ChunkBatch]:
+        """Yield every readable chunk (and unchunked message) in file order.
+
+        With ``nparts > 1`` only every ``nparts``-th chunk (from ``part``) is
+        decompressed and yielded, so that several processes can share one file;
+        the others are framed and skipped.
+        """
         f = self._open()
         pending: _ChunkBatch | None = None
         pending_index: dict[int, np.ndarray] = {}
+        ordinal = -1
         try:
             first = True
             for offset, opcode, body in self._records(f):
@@ -283,17 +300,21 @@ class LogReader:
                         yield pending
                         pending, pending_index = None, {}
                     if opcode == Opcode.CHUNK:
-                        chunk = Chunk.read(_stream(body))
-                        buf = _decompress(chunk, self.chunk_size_limit)
-                        first_msg = self._walk_chunk_definitions(buf)
-                        pending = _ChunkBatch(offset, buf, None, first_msg)
+                        ordinal += 1
+                        mine = ordinal % nparts == part
+                        if mine or not self.info.channels:
+                            chunk = Chunk.read(_stream(body))
+                            buf = _decompress(chunk, self.chunk_size_limit)
+                            first_msg = self._walk_chunk_definitions(buf)
+                            if mine:
+                                pending = _ChunkBatch(offset, buf, None, first_msg)
                     elif opcode == Opcode.MESSAGE_INDEX:
                         if pending is not None and len(body) >= 6:
                             cid, nbytes = struct.unpack_from("<HI", body, 0)
                             if nbytes % 16 == 0 and 6 + nbytes <= len(body):
                                 arr = np.frombuffer(body, dtype="<u8", count=nbytes // 8, offset=6).reshape(-1, 2)
                                 pending_index[cid] = arr
-                    elif opcode == Opcode.MESSAGE:
+                    elif opcode == Opcode.MESSAGE and part == 0:
                         msg = Message.read(_stream(body), len(body))
                         raw = struct.pack("<BQ", Opcode.MESSAGE, len(body)) + body
                         idx = np.array([[msg.log_time, 0]], dtype=np.uint64)
@@ -306,7 +327,9 @@ class LogReader:
                     elif opcode == Opcode.METADATA:
                         self._on_metadata(body)
                     elif opcode == Opcode.ATTACHMENT:
-                        self.info.attachments.append(Attachment.read(_stream(body)).name)
+                        att = Attachment.read(_stream(body))
+                        self.attachment_records.append(att)
+                        self.info.attachments.append(att.name)
                     elif opcode == Opcode.FOOTER:
                         Footer.read(_stream(body))
                         self.info.complete = True
@@ -421,31 +444,101 @@ def locate_messages(batch: _ChunkBatch) -> Located:
     return located if located is not None else _by_walking(batch.buf)
 
 
-def _gather_json(buf: bytes, start: np.ndarray, end: np.ndarray) -> list[Any] | None:
-    """Decode many JSON objects at once: concatenate them into one array literal.
-
-    Joining the payload bytes with numpy and decoding one array is ~5x faster
-    than one json.loads per message. Returns None if the payloads are not plain
-    objects (the caller then decodes message by message).
-    """
-    if len(start) == 0:
-        return []
+def _gather(buf: bytes, start: np.ndarray, end: np.ndarray) -> bytes:
+    """The payloads ``buf[start[i]:end[i]]`` concatenated, without a Python-level loop."""
     lens = end - start
-    b = np.frombuffer(buf, dtype=np.uint8)
     total = int(lens.sum())
+    if total == 0:
+        return b""
+    b = np.frombuffer(buf, dtype=np.uint8)
     rel = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(lens) - lens, lens)
-    joined = b[np.repeat(start, lens) + rel].tobytes()
+    return bytes(b[np.repeat(start, lens) + rel].tobytes())
+
+
+def _bulk_json(joined: bytes, n: int) -> list[Any] | None:
+    """Decode n concatenated JSON objects as one array literal (much faster than n json.loads).
+
+    None if the payloads are not n plain objects (the caller then decodes one by one).
+    """
+    if n == 0:
+        return []
     # Each boundary between two objects is exactly one "}{"; any other occurrence
     # sits inside a string value, which the replace below would corrupt.
-    if joined.count(b"}{") != len(start) - 1:
+    if joined.count(b"}{") != n - 1:
         return None
     try:
         items = json.loads(b"[" + joined.replace(b"}{", b"},{") + b"]")
     except ValueError:
         return None
-    if not isinstance(items, list) or len(items) != len(start):
+    if not isinstance(items, list) or len(items) != n:
         return None
     return items
+
+
+_NUMERIC_TYPES = {"number", "integer", "boolean", "null"}
+_SEPARATORS = bytes.maketrans(b'{}",:', b"     ")
+
+
+_STRING_VALUE = re.compile(rb'"[^"]*"')
+
+
+class _NumericLayout:
+    """Fast decoding of a topic's numeric fields, for payloads written in schema order.
+
+    A regular expression checks that every payload is exactly ``{"k1":v1,...,"kn":vn}``
+    with the schema's keys in order, numbers/booleans/null where the schema has
+    them and plain strings (no quotes, escapes, commas, colons or braces) where
+    it has strings; then keys and strings are blanked and numpy parses all
+    values at once (strings read as NaN: callers that need them take the JSON
+    path). Any payload that does not match sends the whole batch down the
+    general JSON path, so the fast path cannot misattribute values.
+    """
+
+    def __init__(self, keys: Sequence[str], is_string: Sequence[bool]) -> None:
+        self.keys = list(keys)
+        self.has_strings = any(is_string)
+        parts = [
+            f'"{re.escape(k)}":' + ('"[^"\\\\,:{}]*"' if st else '[^,{}"]*')
+            for k, st in zip(self.keys, is_string, strict=True)
+        ]
+        self.pattern = re.compile(("(?:\\{" + ",".join(parts) + "\\})*").encode())
+        self.key_tokens = [f'"{k}":'.encode() for k in self.keys]
+
+    def decode(self, joined: bytes, n: int) -> np.ndarray | None:
+        k = len(self.keys)
+        if n == 0:
+            return np.zeros((0, k))
+        # Values cannot contain "{", so n opening braces and a full match mean n well-formed payloads.
+        if joined.count(b"{") != n or self.pattern.fullmatch(joined) is None:
+            return None
+        text = joined
+        for tok in self.key_tokens:
+            text = text.replace(tok, b" ")
+        if self.has_strings:
+            text = _STRING_VALUE.sub(b" nan ", text)
+        text = text.replace(b"null", b"nan").replace(b"true", b"1").replace(b"false", b"0").translate(_SEPARATORS)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numpy warns (and stops) on a token it cannot parse
+            values = np.fromstring(text, dtype=np.float64, sep=" ")
+        if values.size != n * k:
+            return None
+        return values.reshape(n, k)
+
+
+def _numeric_layout(topic: str) -> _NumericLayout | None:
+    spec = SPECS.get(topic)
+    if spec is None:
+        return None
+    is_string = []
+    for f in spec.fields.values():
+        types = set(f.json_type if isinstance(f.json_type, tuple) else (f.json_type,))
+        if types <= _NUMERIC_TYPES:
+            is_string.append(False)
+        elif types == {"string"}:
+            is_string.append(True)
+        else:
+            return None
+    return _NumericLayout(list(spec.fields), is_string)
 
 
 def _decode_one(data: bytes) -> dict[str, Any]:
@@ -471,34 +564,76 @@ class Columns:
         return self.fields[name]
 
 
+_Piece = tuple[int, str, np.ndarray, dict[str, np.ndarray]]  # chunk offset, topic, log_time, columns
+PARALLEL_MIN_BYTES = 32 << 20
+
+
+def _read_part(
+    path: Path,
+    wanted: Mapping[str, Sequence[str]],
+    record_size_limit: int,
+    object_fields: Sequence[str],
+    part: int,
+    nparts: int,
+) -> tuple[list[_Piece], LogInfo]:
+    reader = LogReader(path, record_size_limit)
+    info = reader.info
+    objs = set(object_fields)
+    layouts: dict[str, _NumericLayout | None] = {}
+    pieces: list[_Piece] = []
+    for batch in reader.batches(part, nparts):
+        try:
+            per_topic = _batch_columns(reader, batch, wanted, objs, layouts)
+        except ValueError as err:
+            info.truncated_at = batch.offset
+            info.problem = f"undecodable message in chunk at byte {batch.offset}: {err}"
+            break
+        pieces.extend((batch.offset, topic, lt, cols) for topic, (lt, cols) in per_topic.items())
+    return pieces, info
+
+
 def read_columns(
     path: str | Path,
     wanted: Mapping[str, Sequence[str]],
     record_size_limit: int = RECORD_SIZE_LIMIT,
     object_fields: Sequence[str] = (),
+    workers: int | None = None,
 ) -> tuple[dict[str, Columns], LogInfo]:
     """Read the named fields of the named topics into numpy arrays, chunk by chunk.
 
     Numeric fields become float64 (null → NaN, bool → 0/1); names in
     ``object_fields`` are kept as Python objects (strings). Topics absent from
     the log are absent from the result. Memory is the size of the requested
-    columns plus one chunk.
+    columns plus one chunk per worker. Files over 32 MiB are decoded by
+    ``workers`` processes (default: up to 4, one per CPU), each taking every
+    n-th chunk; a damaged chunk stops the result at that chunk whichever
+    worker found it.
     """
-    reader = LogReader(path, record_size_limit)
-    info = reader.info
-    parts: dict[str, dict[str, list[np.ndarray]]] = {}
+    path = Path(path)
+    LogReader(path, record_size_limit)  # one-line LogError for a missing file, before any worker starts
+    size = path.stat().st_size
+    if workers is None:
+        workers = min(4, os.cpu_count() or 1) if size >= PARALLEL_MIN_BYTES else 1
+    workers = max(1, workers)
+    if workers == 1:
+        results = [_read_part(path, wanted, record_size_limit, object_fields, 0, 1)]
+    else:
+        ctx = multiprocessing.get_context("fork" if threading.active_count() == 1 else "spawn")
+        args = [(path, dict(wanted), record_size_limit, tuple(object_fields), i, workers) for i in range(workers)]
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            results = list(pool.map(_read_part_star, args))
+    info = results[0][1]
+    stops = [(r[1].truncated_at, r[1].problem) for r in results if r[1].truncated_at is not None]
+    if stops:
+        info.truncated_at, info.problem = min(stops, key=lambda x: x[0] or 0)
+    info.complete = all(r[1].complete for r in results)
+    limit = info.truncated_at if info.truncated_at is not None else size + 1
     times: dict[str, list[np.ndarray]] = {}
-    objs = set(object_fields)
-    for batch in reader.batches():
-        try:
-            per_topic = _batch_columns(reader, batch, wanted, objs)
-        except ValueError as err:
-            info.truncated_at, info.problem = (
-                batch.offset,
-                f"undecodable message in chunk at byte {batch.offset}: {err}",
-            )
-            break
-        for topic, (lt, cols) in per_topic.items():
+    parts: dict[str, dict[str, list[np.ndarray]]] = {}
+    for pieces, _ in results:
+        for offset, topic, lt, cols in pieces:
+            if offset >= limit:
+                continue
             times.setdefault(topic, []).append(lt)
             dest = parts.setdefault(topic, {})
             for name, arr in cols.items():
@@ -515,6 +650,10 @@ def read_columns(
     return result, info
 
 
+def _read_part_star(args: tuple[Any, ...]) -> tuple[list[_Piece], LogInfo]:
+    return _read_part(*args)
+
+
 def _count_topics(info: LogInfo, times: Mapping[str, list[np.ndarray]]) -> None:
     for topic, lts in times.items():
         ti = info.topics.setdefault(topic, TopicInfo())
@@ -528,7 +667,11 @@ def _count_topics(info: LogInfo, times: Mapping[str, list[np.ndarray]]) -> None:
 
 
 def _batch_columns(
-    reader: LogReader, batch: _ChunkBatch, wanted: Mapping[str, Sequence[str]], objs: set[str]
+    reader: LogReader,
+    batch: _ChunkBatch,
+    wanted: Mapping[str, Sequence[str]],
+    objs: set[str],
+    layouts: dict[str, _NumericLayout | None],
 ) -> dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]:
     buf = batch.buf
     info = reader.info
@@ -540,10 +683,21 @@ def _batch_columns(
         if reader.channel_encoding.get(cid) != "json":
             info.skipped_encodings.add(reader.channel_encoding.get(cid, "?"))
             continue
-        items = _gather_json(buf, s, e)
+        n = len(lt)
+        joined = _gather(buf, s, e)
+        cols: dict[str, np.ndarray] = {}
+        if topic not in layouts:
+            layouts[topic] = _numeric_layout(topic)
+        layout = layouts[topic]
+        table = layout.decode(joined, n) if layout is not None and not (objs & set(wanted[topic])) else None
+        if table is not None and layout is not None:
+            for name in wanted[topic]:
+                cols[name] = table[:, layout.keys.index(name)].copy() if name in layout.keys else np.full(n, np.nan)
+            out[topic] = (lt, cols)
+            continue
+        items = _bulk_json(joined, n)
         if items is None:
             items = [_decode_one(buf[a:b]) for a, b in zip(s.tolist(), e.tolist(), strict=True)]
-        cols: dict[str, np.ndarray] = {}
         for name in wanted[topic]:
             values = [d.get(name) if isinstance(d, dict) else None for d in items]
             if name in objs:

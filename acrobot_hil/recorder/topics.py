@@ -62,6 +62,7 @@ class TopicSpec:
     schema_name: str
     title: str
     fields: dict[str, Field]
+    optional: frozenset[str] = frozenset()
 
     def json_schema(self) -> dict[str, Any]:
         return {
@@ -70,7 +71,7 @@ class TopicSpec:
             "description": self.title,
             "type": "object",
             "properties": {name: f.schema() for name, f in self.fields.items()},
-            "required": list(self.fields),
+            "required": [name for name in self.fields if name not in self.optional],
         }
 
     def schema_bytes(self) -> bytes:
@@ -161,7 +162,9 @@ _SPECS = (
             "kind": Field("string", "Event kind: " + ", ".join(SAFETY_EVENT_KINDS) + "."),
             "reason": Field("string", "Human-readable reason."),
             "cycle": Field("integer", "Control cycle at which it happened (count)."),
+            "trip": Field(("boolean", "null"), "Optional: true if this event starts the controlled stop (torque off)."),
         },
+        optional=frozenset({"trip"}),
     ),
     TopicSpec(
         EMULATOR_TRUTH,

@@ -193,6 +193,7 @@ class Booter:
             transport, cfg.bus.controller_node_id, cfg.bus.heartbeat_producer_ms / 1000.0
         )
         self.may_be_enabled = False  # set once a controlword that can enable the drive went out
+        self.booted: set[int] = set()
 
     def _other(self, msg: can.Message) -> None:
         self.report.other_frames.append(msg)
@@ -249,9 +250,10 @@ class Booter:
                 raise BootError(f"{self.channel}: {err}") from None
             if msg is None:
                 continue
-            node = heartbeat_ids.get(msg.arbitration_id)
-            if node is not None and not msg.is_extended_id and decode_heartbeat(msg.data) is NmtState.BOOTUP:
-                pending.pop(node, None)
+            sender = heartbeat_ids.get(msg.arbitration_id)
+            if sender is not None and not msg.is_extended_id and decode_heartbeat(msg.data) is NmtState.BOOTUP:
+                pending.pop(sender, None)
+                self.booted.add(sender)
             else:
                 self._other(msg)
         self._step(f"boot-up from nodes {sorted(self.layout.nodes)}")
@@ -375,16 +377,25 @@ class Booter:
         Never raises; returns what could not be done (for the error output)."""
         problems: list[str] = []
         d = self.layout.bus.drive_node_id
-        try:
-            client = SdoClient(self.transport, d, min(self.rt.sdo_timeout, 0.2), on_other=self._other)
-            client.download(Obj.TARGET_TORQUE, 0, struct.pack("<h", 0))
-            client.download(Obj.CONTROLWORD, 0, struct.pack("<H", CONTROLWORD[Command.DISABLE_VOLTAGE]))
-        except (SdoError, TransportError) as err:
-            problems.append(f"disable drive: {err}")
+        if d not in self.booted:
+            # A drive that never answered cannot be reached over SDO either; NMT still goes out.
+            problems.append(f"drive (node {d}) never booted; sent NMT pre-operational only")
+        else:
+            problems += self._disable_over_sdo(d)
         for node in sorted(self.layout.nodes):
             try:
                 self.transport.send(nmt_message(NmtCommand.ENTER_PRE_OPERATIONAL, node))
             except TransportError as err:
                 problems.append(f"NMT pre-operational node {node}: {err}")
         self.heartbeat.stop()
+        return problems
+
+    def _disable_over_sdo(self, d: int) -> list[str]:
+        problems: list[str] = []
+        try:
+            client = SdoClient(self.transport, d, min(self.rt.sdo_timeout, 0.2), on_other=self._other)
+            client.download(Obj.TARGET_TORQUE, 0, struct.pack("<h", 0))
+            client.download(Obj.CONTROLWORD, 0, struct.pack("<H", CONTROLWORD[Command.DISABLE_VOLTAGE]))
+        except (SdoError, TransportError) as err:
+            problems.append(f"disable drive: {err}")
         return problems

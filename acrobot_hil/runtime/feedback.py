@@ -70,9 +70,15 @@ class FrameRouter:
     emcy_frames: int = 0
 
     def __post_init__(self) -> None:
-        self._pdo: dict[int, tuple[int, Callable[[bytes | bytearray], tuple[int | float | bool, ...]], int, list[tuple[str, int]]]] = {}
+        self._pdo: dict[
+            int, tuple[int, Callable[[bytes | bytearray], tuple[int | float | bool, ...]], int, list[tuple[str, int]]]
+        ] = {}
         for p in self.layout.tpdos:
-            slots = [(_SLOTS[(e.index, e.subindex)], i) for i, e in enumerate(p.map.entries) if (e.index, e.subindex) in _SLOTS]
+            slots = [
+                (_SLOTS[(e.index, e.subindex)], i)
+                for i, e in enumerate(p.map.entries)
+                if (e.index, e.subindex) in _SLOTS
+            ]
             self._pdo[p.cob_id] = (p.cob_id, p.map.unpack, p.map.size, slots)
         self._emcy = self.layout.emcy_ids
         self._hb = self.layout.heartbeat_ids
@@ -81,46 +87,47 @@ class FrameRouter:
     def tpdo_ids(self) -> dict[int, str]:
         return {p.cob_id: p.name for p in self.layout.tpdos}
 
-    def handle(self, msg: can.Message, cycle: int, now: float, stale: bool = False) -> None:
+    def handle(self, msg: can.Message, cycle: int, now: float, stale: bool = False) -> bool:
+        """Route one frame; True when it was a fresh, well-formed TPDO of this cycle."""
         if msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
-            return
+            return False
         cid = msg.arbitration_id
         pdo = self._pdo.get(cid)
         if pdo is not None:
             if stale:
                 self.tpdo.stale(cid, cycle, self.log)
-                return
+                return False
             _, unpack, size, slots = pdo
             if len(msg.data) != size:
                 self.bad_frames += 1
-                return
+                return False
             values = unpack(msg.data)
             fb = self.fb
             for name, pos in slots:
                 setattr(fb, name, values[pos])
             self.tpdo.fresh(cid)
-            return
+            return True
         node = self._hb.get(cid)
         if node is not None:
             state = decode_heartbeat(msg.data)
             if state is None:
                 self.bad_frames += 1
-                return
+                return False
             self.heartbeat.beat(node, int(state), now, cycle, self.log)
-            return
+            return False
         node = self._emcy.get(cid)
         if node is not None:
             emcy = decode_emcy(msg.data)
             if emcy is None:
                 self.bad_frames += 1
-                return
+                return False
             self.emcy_frames += 1
             if emcy.code != 0:  # 0x0000 = error reset: information, not a fault
                 self.fb.last_emcy = emcy.code
                 name = self.layout.nodes.get(node, str(node))
                 reason = f"EMCY {emcy_name(emcy.code)} (0x{emcy.code:04X}) from {name} (node {node})"
                 self.log.add(SafetyEvent("emcy", reason, cycle, trip=True))
-            return
+            return False
         if TRUTH_COB_ID_BASE <= cid <= TRUTH_COB_ID_BASE + 2 and len(msg.data) == 8:
             t = self.truth
             if cid == TRUTH_COB_ID_BASE:
@@ -131,3 +138,4 @@ class FrameRouter:
                 t.tau, t.sync_count = _TRUTH_TAU.unpack(msg.data)
                 if self.on_truth is not None:
                     self.on_truth(t)
+        return False

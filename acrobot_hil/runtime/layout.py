@@ -70,14 +70,18 @@ class BusLayout:
         d, e = bus.drive_node_id, bus.encoder_node_id
         layout = cls(
             bus=bus,
-            drive_rpdo1=PdoDef("drive RPDO1", d, 1, rpdo_cob_id(1, d), _typed(drive_od, bus.pdo.drive_rpdo1, "drive RPDO1")),
+            drive_rpdo1=PdoDef(
+                "drive RPDO1", d, 1, rpdo_cob_id(1, d), _typed(drive_od, bus.pdo.drive_rpdo1, "drive RPDO1")
+            ),
             drive_tpdos=tuple(
                 PdoDef(f"drive TPDO{n}", d, n, tpdo_cob_id(n, d), _typed(drive_od, spec, f"drive TPDO{n}"))
                 for n, spec in ((1, bus.pdo.drive_tpdo1), (2, bus.pdo.drive_tpdo2))
                 if spec
             ),
             encoder_tpdos=(
-                PdoDef("encoder TPDO1", e, 1, tpdo_cob_id(1, e), _typed(encoder_od, bus.pdo.encoder_tpdo1, "encoder TPDO1")),
+                PdoDef(
+                    "encoder TPDO1", e, 1, tpdo_cob_id(1, e), _typed(encoder_od, bus.pdo.encoder_tpdo1, "encoder TPDO1")
+                ),
             ),
         )
         layout._require()

@@ -123,6 +123,12 @@ class CyclicLoop:
         self.tau_raw = 0.0
         self.stop_reason = "end"
         self.cycle = 0
+        self._comms_lost = False
+        self._prev: JointState | None = None
+        self._glitch_run = 0
+        self.glitches = 0
+        self._dry_kinds: set[str] = set()
+        self.max_step = self.rt.max_angle_step
 
     # --- taps and logging --------------------------------------------------------------------------------
 
@@ -203,14 +209,20 @@ class CyclicLoop:
 
     # --- the cycle ---------------------------------------------------------------------------------------
 
-    def _now_s(self, wall_ns: int) -> float:
-        """Time for the comm monitors: nominal cycle time in lockstep (the emulator's clock), else wall."""
-        return self.cycle * self.period if self.lockstep else wall_ns / 1e9
+    @staticmethod
+    def _now_s(wall_ns: int) -> float:
+        """Time for heartbeats (produced and consumed): the wall clock in both pacings, because the
+        nodes' heartbeat producers and consumers run on the wall clock even in lockstep."""
+        return wall_ns / 1e9
 
     def _receive_tpdos(self, t_sync: int) -> None:
         transport, router, tpdo = self.transport, self.router, self.tpdo
+        gap_ns = 0
         if self.lockstep:
-            deadline = time.monotonic_ns() + round(self.rt.lockstep_tpdo_wait * 1e9)
+            gap_ns = round(self.rt.lockstep_tpdo_gap * 1e9)
+            # Once the feedback is known to be gone, a stopping loop must not wait a second per cycle.
+            first = gap_ns if self._comms_lost else round(self.rt.lockstep_tpdo_wait * 1e9)
+            deadline = time.monotonic_ns() + first
         else:
             deadline = t_sync + round(self.rt.tpdo_wait * self.period_ns)
         now_s = self._now_s(t_sync)
@@ -221,7 +233,10 @@ class CyclicLoop:
             msg = transport.recv(left / 1e9)
             if msg is None:
                 break
-            router.handle(msg, self.cycle, now_s)
+            if gap_ns and router.handle(msg, self.cycle, now_s):
+                deadline = min(deadline, time.monotonic_ns() + gap_ns)
+            elif not gap_ns:
+                router.handle(msg, self.cycle, now_s)
 
     def _drain(self, now_s: float) -> None:
         """Frames that arrived since the last cycle closed: heartbeats, EMCY, and late TPDOs (counted, unused)."""
@@ -231,10 +246,35 @@ class CyclicLoop:
                 return
             self.router.handle(msg, self.cycle, now_s, stale=True)
 
-    def _update_state(self) -> bool:
+    def _plausible(self, new: JointState, cycle: int) -> bool:
+        """Reject a sample whose angle jumped further than its rate explains (an encoder glitch)."""
+        prev = self._prev
+        if prev is None:
+            return True
+        T = self.period
+        jump_p = abs(new.theta_p - prev.theta_p - 0.5 * (new.omega_p + prev.omega_p) * T)
+        jump_a = abs(new.theta_a - prev.theta_a - 0.5 * (new.omega_a + prev.omega_a) * T)
+        if jump_p <= self.max_step and jump_a <= self.max_step:
+            self._glitch_run = 0
+            return True
+        self.glitches += 1
+        self._glitch_run += 1
+        joint = "θ_p" if jump_p > self.max_step else "θ_a"
+        reason = f"{joint} jumped {max(jump_p, jump_a):.3f} rad in one cycle; sample not used"
+        trip = self._glitch_run >= self.rt.tpdo_timeout_cycles
+        self.safety.add(SafetyEvent("encoder_glitch", reason, cycle, trip=trip))
+        return False
+
+    def _update_state(self, fresh: bool, cycle: int) -> bool:
+        """Decode this cycle's feedback; False when the controller must not use it (missing or implausible)."""
         fb = self.router.fb
         pos_p = fb.pos_p - 0x100000000 if fb.pos_p & 0x80000000 else fb.pos_p  # 0x6004 is u32 on the bus
-        self.state = self.converter.state(pos_p, fb.vel_p, fb.pos_a, fb.vel_a)
+        measured = self.converter.state(pos_p, fb.vel_p, fb.pos_a, fb.vel_a)
+        if fresh:
+            if self._plausible(measured, cycle):
+                self.state = self._prev = measured
+            else:
+                fresh = False
         if fb.statusword is None:
             self.drive_state = None
             return False
@@ -242,7 +282,7 @@ class CyclicLoop:
             self.drive_state = decode_statusword(fb.statusword)
         except ValueError:
             self.drive_state = None
-        return True
+        return fresh
 
     def _run_phase(self, cycle: int, fresh: bool) -> float:
         """The RUN phase's torque for this cycle; may trip the stop."""
@@ -255,8 +295,15 @@ class CyclicLoop:
         if not fresh:
             # Missing feedback this cycle: hold the last command (a dropped sample), until TpdoWatch trips.
             return self.tau
-        inside = self.envelope.check(self.state, cycle, log, trip=not self.dry_run)
-        if not inside and not self.dry_run:
+        if self.dry_run:
+            # Commissioning moves the links by hand: report each kind of violation once, never stop.
+            scratch = SafetyLog()
+            self.envelope.check(self.state, cycle, scratch, trip=False)
+            for event in scratch.events:
+                if event.kind not in self._dry_kinds:
+                    self._dry_kinds.add(event.kind)
+                    log.add(event)
+        elif not self.envelope.check(self.state, cycle, log):
             return 0.0
         t = (cycle - self._run_start) * self.period
         self.tau_raw = self.controller.torque(self.state, t)
@@ -296,22 +343,24 @@ class CyclicLoop:
             t_sync = time.monotonic_ns()
             self._receive_tpdos(t_sync)
             fresh = self.tpdo.end_cycle(cycle, self.safety)
+            # Without feedback nothing can be confirmed: stop waiting for it, and stop at the shortest.
+            self._comms_lost = self.tpdo.lost()
             self.heartbeat.check(now_s, cycle, self.safety)
-            have_status = self._update_state()
+            usable = self._update_state(fresh, cycle)
 
             if seq.phase is Phase.RUN:
-                tau = self._run_phase(cycle, fresh and have_status)
+                tau = self._run_phase(cycle, usable)
                 reason = self._stop_reason(cycle)
                 if reason is not None:
                     self.stop_reason = reason
-                    seq.begin(cycle, self.drive_state, stop.urgent)
+                    seq.begin(cycle, self.drive_state, stop.urgent or self._comms_lost)
                     self.safety.add(SafetyEvent("torque_off", f"stopping ({reason}): torque to 0", cycle))
-                    cw, tau = seq.step(cycle, self.drive_state, stop.urgent)
+                    cw, tau = seq.step(cycle, self.drive_state, stop.urgent or self._comms_lost)
                 else:
                     cw = CW_ENABLE
             else:
                 previous = seq.phase
-                cw, tau = seq.step(cycle, self.drive_state, stop.urgent)
+                cw, tau = seq.step(cycle, self.drive_state, stop.urgent or self._comms_lost)
                 if seq.phase is Phase.DISABLE and previous is not Phase.DISABLE:
                     self.safety.add(SafetyEvent("quick_stop", f"drive {_state_name(self.drive_state)}", cycle))
             self.tau = tau
@@ -376,6 +425,6 @@ class CyclicLoop:
         if self.stop.requested:
             self.safety.add(SafetyEvent("signal", self.stop.reason or "stop requested", cycle))
             return "signal"
-        if cycle + 1 >= self.duration_cycles:
+        if cycle >= self.duration_cycles:
             return "end"
         return None

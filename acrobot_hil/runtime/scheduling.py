@@ -8,6 +8,7 @@ second run in the same process is left as it found it.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import gc
@@ -85,17 +86,13 @@ class RealtimeSetup:
             _LIBC.munlockall()
             self._locked = False
         if self._old_affinity is not None:
-            try:
+            with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, self._old_affinity)
-            except OSError:
-                pass
             self._old_affinity = None
         if self._old_policy is not None:
             policy, prio = self._old_policy
-            try:
+            with contextlib.suppress(OSError):
                 os.sched_setscheduler(0, policy, os.sched_param(prio))
-            except OSError:
-                pass
             self._old_policy = None
 
 

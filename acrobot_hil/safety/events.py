@@ -17,6 +17,7 @@ EventKind = Literal[
     "drive_fault",
     "emcy",
     "deadline_miss",
+    "encoder_glitch",
     "quick_stop",
     "signal",
     "exception",

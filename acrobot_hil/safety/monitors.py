@@ -15,9 +15,9 @@ NMT_NAMES = {0x00: "boot-up", 0x04: "stopped", 0x05: "operational", 0x7F: "pre-o
 
 @dataclass(slots=True)
 class TpdoWatch:
-    """Per node: consecutive cycles without a fresh TPDO. ``timeout_cycles`` in a row trips a stop."""
+    """Per TPDO: consecutive cycles without a fresh frame. ``timeout_cycles`` in a row trips a stop."""
 
-    nodes: dict[int, str]  # node id → name
+    nodes: dict[int, str]  # COB-ID → name, e.g. "drive TPDO1"
     timeout_cycles: int
     missing: dict[int, int] = field(default_factory=dict)  # total cycles without a fresh TPDO
     late: dict[int, int] = field(default_factory=dict)  # TPDOs that arrived after their cycle closed
@@ -36,7 +36,11 @@ class TpdoWatch:
     def stale(self, node: int, cycle: int, log: SafetyLog) -> None:
         """A TPDO from an earlier cycle found when the next cycle starts: counted and logged, never used."""
         self.late[node] = self.late.get(node, 0) + 1
-        log.add(SafetyEvent("tpdo_late", f"late TPDO from {self.nodes.get(node, node)} (node {node})", cycle))
+        log.add(SafetyEvent("tpdo_late", f"late {self.nodes.get(node, 'TPDO')} (COB-ID 0x{node:03X}) ignored", cycle))
+
+    def lost(self) -> bool:
+        """True while some PDO has been missing for at least ``timeout_cycles`` cycles in a row."""
+        return any(run >= self.timeout_cycles for run in self._run.values())
 
     def all_fresh(self) -> bool:
         return len(self._fresh) == len(self.nodes)
@@ -52,7 +56,7 @@ class TpdoWatch:
             self.missing[node] += 1
             self._run[node] += 1
             if self._run[node] == self.timeout_cycles:
-                reason = f"no TPDO from {name} (node {node}) for {self.timeout_cycles} cycles"
+                reason = f"no {name} (COB-ID 0x{node:03X}) for {self.timeout_cycles} cycles"
                 log.add(SafetyEvent("tpdo_timeout", reason, cycle, trip=True))
         self._fresh.clear()
         return ok
@@ -96,6 +100,8 @@ class HeartbeatWatch:
                 ok = False
                 if node not in self._lost:
                     self._lost.add(node)
-                    reason = f"no heartbeat from {self.names.get(node, node)} (node {node}) for {age:.3f} s > {limit:.3f} s"
+                    reason = (
+                        f"no heartbeat from {self.names.get(node, node)} (node {node}) for {age:.3f} s > {limit:.3f} s"
+                    )
                     log.add(SafetyEvent("heartbeat_lost", reason, cycle, trip=True))
         return ok

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from acrobot_hil.config.models import PlantParams, TipForce
-from acrobot_hil.dynamics import AcrobotModel, JointState, bias, mass_matrix, tip_force_torques
+from acrobot_hil.dynamics import AcrobotModel, JointState, tip_force_torques
 
 FloatArray = NDArray[np.float64]
 
@@ -141,9 +141,7 @@ class CaseParams:
 
     @staticmethod
     def concat(parts: Sequence[CaseParams]) -> CaseParams:
-        return CaseParams(
-            **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(CaseParams)}
-        )
+        return CaseParams(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(CaseParams)})
 
 
 @dataclass
@@ -219,24 +217,31 @@ def _accelerations(
     wa: FloatArray,
     tau_a: FloatArray,
     gen_p: FloatArray | float,
-    gen_a: FloatArray | float,
-    cp: CaseParams,
+    cp: CaseParams | None,
     eps: float,
     fx: float,
     fy: float,
 ) -> tuple[FloatArray, FloatArray]:
-    # Same equations as dynamics.accelerations, with friction taken per case and an
-    # extra generalised torque on the passive joint (the random pulses).
-    mm = mass_matrix(m, ta, np)
-    b = bias(m, tp, ta, wp, wa, np)
-    r_p = gen_p - b.b_p - cp.viscous_p * wp - cp.coulomb_p * np.tanh(wp / eps)
-    r_a = tau_a + gen_a - b.b_a - cp.viscous_a * wa - cp.coulomb_a * np.tanh(wa / eps)
+    # dynamics.accelerations with its mass matrix and bias inlined (half the array
+    # temporaries: this is the hot path), friction taken per case (``cp``; None = none)
+    # and an extra generalised torque on the passive joint (the random pulses).
+    s_a, c_a = np.sin(ta), np.cos(ta)
+    s_pa = np.sin(tp + ta)
+    h = m.a_c * s_a
+    g_a = m.grav_a * s_pa
+    m_pp = m.a_pp + 2.0 * m.a_c * c_a
+    m_pa = m.a_pa + m.a_c * c_a
+    r_p = h * (2.0 * wp + wa) * wa + m.grav_p * np.sin(tp) + g_a + gen_p
+    r_a = tau_a - h * wp * wp + g_a
+    if cp is not None:
+        r_p = r_p - cp.viscous_p * wp - cp.coulomb_p * np.tanh(wp / eps)
+        r_a = r_a - cp.viscous_a * wa - cp.coulomb_a * np.tanh(wa / eps)
     if fx != 0.0 or fy != 0.0:
         q_p, q_a = tip_force_torques(m, tp, ta, fx, fy, np)
         r_p = r_p + q_p
         r_a = r_a + q_a
-    det = mm.m_pp * mm.m_aa - mm.m_pa * mm.m_pa
-    return (mm.m_aa * r_p - mm.m_pa * r_a) / det, (mm.m_pp * r_a - mm.m_pa * r_p) / det
+    inv = 1.0 / (m_pp * m.a_aa - m_pa * m_pa)
+    return (m.a_aa * r_p - m_pa * r_a) * inv, (m_pp * r_a - m_pa * r_p) * inv
 
 
 def _tip_force(disturbances: Sequence[TipForce], t: float) -> tuple[float, float]:
@@ -295,6 +300,9 @@ def simulate_chunk(
     dead = np.zeros(n, dtype=bool)
     ta_window = ta.copy()
     held = np.zeros(n)
+    tau = held
+    has_friction = any(bool(np.any(getattr(cases, k))) for k in ("viscous_p", "viscous_a", "coulomb_p", "coulomb_a"))
+    fric: CaseParams | None = cases if has_friction else None
     noisy = bool(np.any(cases.angle_noise_std) or np.any(cases.velocity_noise_std))
     torque_noisy = bool(np.any(cases.torque_noise_std))
     if pulses is not None and settings.pulse_count:
@@ -309,10 +317,15 @@ def simulate_chunk(
     with np.errstate(all="ignore"):
         for j in range(n_steps):
             t = j * dt
-            hist[j % len_m] = (tp, ta, wp, wa)
-            if j % n_sub == 0:
-                meas = hist[(j - d_m) % len_m, :, idx].T if len_m > 1 else hist[0]
-                mtp, mta, mwp, mwa = meas[0], meas[1], meas[2], meas[3]
+            sample = j % n_sub == 0
+            if len_m > 1:
+                hist[j % len_m] = (tp, ta, wp, wa)
+            if sample:
+                if len_m > 1:
+                    meas = hist[(j - d_m) % len_m, :, idx].T
+                    mtp, mta, mwp, mwa = meas[0], meas[1], meas[2], meas[3]
+                else:
+                    mtp, mta, mwp, mwa = tp, ta, wp, wa
                 if noisy:
                     mtp = mtp + rng.standard_normal(n) * cases.angle_noise_std
                     mta = mta + rng.standard_normal(n) * cases.angle_noise_std
@@ -324,16 +337,19 @@ def simulate_chunk(
                 held = np.clip(raw, -cases.torque_limit, cases.torque_limit)
                 if torque_noisy:
                     held = held + rng.standard_normal(n) * cases.torque_noise_std
-            cmd_hist[j % len_c] = held
-            tau = cmd_hist[(j - d_c) % len_c, idx] if len_c > 1 else held
-            tau = np.where(dead | ~np.isfinite(tau), 0.0, tau)
-            peak = np.maximum(peak, np.abs(tau))
+            if len_c > 1:
+                cmd_hist[j % len_c] = held
+                tau = np.where(dead, 0.0, np.nan_to_num(cmd_hist[(j - d_c) % len_c, idx], nan=0.0))
+                peak = np.maximum(peak, np.abs(tau))
+            elif sample:
+                tau = np.where(dead, 0.0, np.nan_to_num(held, nan=0.0))
+                peak = np.maximum(peak, np.abs(tau))
             fx, fy = _tip_force(settings.disturbances, t)
             gen_p: FloatArray | float = 0.0
             if p_amp.shape[1]:
                 on = (p_start <= t) & (t < p_start + settings.pulse_duration)
                 gen_p = np.sum(np.where(on, p_amp, 0.0), axis=1)
-            tp, ta, wp, wa = _rk4(m, tp, ta, wp, wa, tau, gen_p, cases, eps, fx, fy, dt)
+            tp, ta, wp, wa = _rk4(m, tp, ta, wp, wa, tau, gen_p, fric, eps, fx, fy, dt)
             if j % n_sub == n_sub - 1:
                 bad = ~(np.isfinite(tp) & np.isfinite(ta) & (np.abs(wp) < settings.max_rate))
                 bad |= ~(np.isfinite(wa) & (np.abs(wa) < settings.max_rate))
@@ -369,7 +385,7 @@ def _rk4(
     wa: FloatArray,
     tau: FloatArray,
     gen_p: FloatArray | float,
-    cp: CaseParams,
+    cp: CaseParams | None,
     eps: float,
     fx: float,
     fy: float,
@@ -377,13 +393,13 @@ def _rk4(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     # Same stages as dynamics.integrate.rk4_step (tested against it).
     h = 0.5 * dt
-    a1p, a1a = _accelerations(m, tp, ta, wp, wa, tau, gen_p, 0.0, cp, eps, fx, fy)
+    a1p, a1a = _accelerations(m, tp, ta, wp, wa, tau, gen_p, cp, eps, fx, fy)
     w2p, w2a = wp + h * a1p, wa + h * a1a
-    a2p, a2a = _accelerations(m, tp + h * wp, ta + h * wa, w2p, w2a, tau, gen_p, 0.0, cp, eps, fx, fy)
+    a2p, a2a = _accelerations(m, tp + h * wp, ta + h * wa, w2p, w2a, tau, gen_p, cp, eps, fx, fy)
     w3p, w3a = wp + h * a2p, wa + h * a2a
-    a3p, a3a = _accelerations(m, tp + h * w2p, ta + h * w2a, w3p, w3a, tau, gen_p, 0.0, cp, eps, fx, fy)
+    a3p, a3a = _accelerations(m, tp + h * w2p, ta + h * w2a, w3p, w3a, tau, gen_p, cp, eps, fx, fy)
     w4p, w4a = wp + dt * a3p, wa + dt * a3a
-    a4p, a4a = _accelerations(m, tp + dt * w3p, ta + dt * w3a, w4p, w4a, tau, gen_p, 0.0, cp, eps, fx, fy)
+    a4p, a4a = _accelerations(m, tp + dt * w3p, ta + dt * w3a, w4p, w4a, tau, gen_p, cp, eps, fx, fy)
     k = dt / 6.0
     return (
         tp + k * (wp + 2.0 * w2p + 2.0 * w3p + w4p),
@@ -417,7 +433,9 @@ def simulate_batch(
     pulses = pulse_schedule(n, settings, settings.seed) if settings.pulse_count else None
     bounds = [(s, min(s + settings.chunk_size, n)) for s in range(0, n, max(1, settings.chunk_size))]
 
-    def args(k: int) -> tuple[Any, ...]:
+    def args(
+        k: int,
+    ) -> tuple[PlantParams, ControllerFactory, JointState, CaseParams, BatchSettings, int, Any]:
         lo, hi = bounds[k]
         part = JointState(*(v[lo:hi] for v in init))
         p = None if pulses is None else (pulses[0][lo:hi], pulses[1][lo:hi])
@@ -432,9 +450,11 @@ def simulate_batch(
                 if progress is not None:
                     progress(base + frac * (bounds[k][1] - bounds[k][0]) / n)
 
-            results[k] = simulate_chunk(*args(k), progress=chunk_progress)
+            results[k] = simulate_chunk(*args(k), chunk_progress)
     else:
-        futures: dict[Future[BatchResult], int] = {executor.submit(simulate_chunk, *args(k)): k for k in range(len(bounds))}
+        futures: dict[Future[BatchResult], int] = {
+            executor.submit(simulate_chunk, *args(k)): k for k in range(len(bounds))
+        }
         done = 0
         for fut in as_completed(futures):
             k = futures[fut]

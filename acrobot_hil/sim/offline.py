@@ -185,4 +185,3 @@ def simulate(
         final=final,
         diverged=diverged,
     )
-

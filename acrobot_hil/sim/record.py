@@ -25,7 +25,9 @@ class SimRecorderTap:
             return
         t, s = sample.t, sample.measured
         rec = self._rec
-        rec.log(topics.STATE, t, {"theta_p": s.theta_p, "theta_a": s.theta_a, "omega_p": s.omega_p, "omega_a": s.omega_a})
+        rec.log(
+            topics.STATE, t, {"theta_p": s.theta_p, "theta_a": s.theta_a, "omega_p": s.omega_p, "omega_a": s.omega_a}
+        )
         rec.log(topics.COMMAND, t, {"tau_a": sample.tau_a, "tau_raw": sample.tau_raw})
         c = com_state(self._model, *sample.true)
         # Only the Kapitza laws have virtual SIP inputs (eqs 27–28); others log null.

@@ -52,9 +52,14 @@ echo "import_can_s=$(awk "BEGIN{print $t1-$t0}")" >"$RES/timings"
 echo "guest: import can took $(awk "BEGIN{print $t1-$t0}") s"
 
 export ACROBOT_VCAN_IN_VM=1 PYTHONDONTWRITEBYTECODE=
-# shellcheck disable=SC2086
-"$ROOT/.venv/bin/python" -m pytest -m vcan -p no:cacheprovider --junitxml="$RES/junit.xml" $PYTEST_ARGS \
-  >"$RES/pytest.log" 2>&1
+if [ -n "${GUEST_CMD:-}" ]; then
+  # Diagnostics (VCAN_GUEST_CMD of run-tests.sh): any command in the prepared guest instead of pytest.
+  sh -c "$GUEST_CMD" >"$RES/pytest.log" 2>&1
+else
+  # shellcheck disable=SC2086
+  "$ROOT/.venv/bin/python" -m pytest -m vcan -p no:cacheprovider --junitxml="$RES/junit.xml" $PYTEST_ARGS \
+    >"$RES/pytest.log" 2>&1
+fi
 rc=$?
 t2=$(cut -d' ' -f1 /proc/uptime)
 echo "pytest_s=$(awk "BEGIN{print $t2-$t1}")" >>"$RES/timings"

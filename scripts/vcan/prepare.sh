@@ -120,10 +120,11 @@ fi
 BASE="$("$VENV/bin/python" -c 'import sys; print(sys.base_prefix)')"
 PYVER="$("$VENV/bin/python" -c 'import sys; print("python%d.%d" % sys.version_info[:2])')"
 SITE="$VENV/lib/$PYVER/site-packages"
-# The image is valid while the interpreter and the set of installed distributions
-# (name + version, from their dist-info directory names) are unchanged.
+# The image is valid while the interpreter, the set of installed distributions (name +
+# version, from their dist-info directory names) and the top-level .pth/.py files (an
+# editable install's finder, which `pip install -e .` rewrites) are unchanged.
 KEY="$( { echo "$BASE $PYVER $VENV"; "$VENV/bin/python" --version; ls "$SITE" | grep -E '\.(dist|egg)-info$' | sort; \
-  cat "$SITE"/__editable__*.pth 2>/dev/null || true; } | sha256sum | cut -c1-16)"
+  cat "$SITE"/*.pth "$SITE"/*.py 2>/dev/null || true; } | sha256sum | cut -c1-16)"
 IMG="$VM/env.img"
 if [ ! -f "$IMG" ] || [ "$(cat "$VM/env.key" 2>/dev/null)" != "$KEY" ]; then
   log "building $IMG (python $BASE + $VENV)"

@@ -14,7 +14,8 @@
 #   A VM that booted but whose tests failed, hung or timed out fails the stage.
 #
 # Environment: VCAN_VM_TIMEOUT (s, default 600) bounds the VM run;
-#              VCAN_FORCE_VM=1 uses the VM even where vcan works natively.
+#              VCAN_FORCE_VM=1 uses the VM even where vcan works natively;
+#              VCAN_GUEST_CMD='...' runs that shell command in the prepared VM instead of pytest (diagnostics).
 set -uo pipefail
 
 ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -77,6 +78,7 @@ rm -rf "$ROOT/.vm/repo.stage"
 {
   printf 'ROOT=%q\nPY_BASE=%q\nPY_VER=%q\n' "$ROOT" "$PY_BASE" "$PY_VER"
   printf 'PYTEST_ARGS=%q\n' "${TESTS[*]} $*"
+  printf 'GUEST_CMD=%q\n' "${VCAN_GUEST_CMD:-}"
 } >"$RES/guest.env"
 
 say "booting $KVER under qemu TCG (timeout ${VM_TIMEOUT} s)"

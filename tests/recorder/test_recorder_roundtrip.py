@@ -97,7 +97,9 @@ def test_columns_match_messages(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     _write(path, n=2000)
     cols, info = read_columns(
-        path, {topics.STATE: ["theta_p", "omega_a"], topics.DRIVE_STATUS: ["state", "torque_actual"]}, object_fields=["state"]
+        path,
+        {topics.STATE: ["theta_p", "omega_a"], topics.DRIVE_STATUS: ["state", "torque_actual"]},
+        object_fields=["state"],
     )
     st = cols[topics.STATE]
     assert len(st) == 2000
@@ -126,9 +128,12 @@ def test_non_finite_numbers_become_null(tmp_path: Path) -> None:
 
 
 def test_unknown_topic_is_rejected(tmp_path: Path) -> None:
-    with Recorder.open(tmp_path / "x.mcap", RunMetadata.collect(command="test"), None) as rec:
+    rec = Recorder.open(tmp_path / "x.mcap", RunMetadata.collect(command="test"), None)
+    try:
         with pytest.raises(ValueError, match="unknown topic"):
             rec.log("/acrobot/nope", 0.0, {})
+    finally:
+        rec.close()
 
 
 def test_full_queue_drops_are_counted_never_silent(tmp_path: Path) -> None:

@@ -61,19 +61,19 @@ def test_envelope_passes_inside_and_dry_run_only_logs() -> None:
 
 def test_tpdo_watch_trips_after_the_configured_consecutive_cycles() -> None:
     log = SafetyLog()
-    watch = TpdoWatch({2: "drive", 3: "encoder"}, timeout_cycles=3)
-    for cycle in range(2):  # node 3 silent for two cycles, then back: no trip
-        watch.fresh(2)
+    watch = TpdoWatch({0x182: "drive TPDO1", 0x183: "encoder TPDO1"}, timeout_cycles=3)
+    for cycle in range(2):  # the encoder silent for two cycles, then back: no trip
+        watch.fresh(0x182)
         assert not watch.end_cycle(cycle, log)
-    watch.fresh(2)
-    watch.fresh(3)
+    watch.fresh(0x182)
+    watch.fresh(0x183)
     assert watch.end_cycle(2, log)
     for cycle in range(3, 6):
-        watch.fresh(3)
+        watch.fresh(0x183)
         watch.end_cycle(cycle, log)
     assert log.trip is not None and log.trip.kind == "tpdo_timeout" and log.trip.cycle == 5
-    assert "node 2" in log.trip.reason
-    assert watch.missing == {2: 3, 3: 2}
+    assert "drive TPDO1 (COB-ID 0x182)" in log.trip.reason
+    assert watch.missing == {0x182: 3, 0x183: 2}
 
 
 def test_heartbeat_watch_detects_silence_and_state_change() -> None:

@@ -83,9 +83,7 @@ def test_torque_saturation_clamps_to_the_limit() -> None:
 def test_upright_equilibrium_is_kept_and_a_push_tips_it_over() -> None:
     still = simulate(cfg_with(duration=1.0), Recording())
     assert still.converged and still.settling_time == 0.0
-    pushed = simulate(
-        cfg_with(duration=3.0, disturbances=[{"t_start": 0.0, "t_end": 1.0, "fx": 5.0}]), Recording()
-    )
+    pushed = simulate(cfg_with(duration=3.0, disturbances=[{"t_start": 0.0, "t_end": 1.0, "fx": 5.0}]), Recording())
     assert not pushed.converged
     assert abs(pushed.final.theta_p) > math.radians(30)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import subprocess
+from typing import Any
 
 import can
 import pytest
@@ -12,7 +13,7 @@ pytestmark = pytest.mark.vcan
 RECV_TIMEOUT = 5.0
 
 
-def _bus(channel: str, **kwargs: object) -> can.BusABC:
+def _bus(channel: str, **kwargs: Any) -> can.BusABC:
     return can.Bus(interface="socketcan", channel=channel, **kwargs)
 
 
@@ -86,5 +87,6 @@ def test_send_on_a_downed_interface_raises(vcan_channel: str) -> None:
 def test_opening_a_missing_interface_fails_cleanly(vcan_channel: str) -> None:
     # The fixture proves the kernel has SocketCAN, so the failure is about the name alone.
     missing = vcan_channel[:-1] + "q"
-    with pytest.raises(can.CanInitializationError, match="No such device"):
+    # python-can 4.6 lets the bind()'s OSError through; other versions wrap it.
+    with pytest.raises((can.CanInitializationError, OSError), match="No such device"):
         _bus(missing).shutdown()

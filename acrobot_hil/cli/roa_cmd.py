@@ -1,0 +1,95 @@
+"""`acrobot-hil roa`: region-of-attraction map of a controller (PNG, CSV, JSON summary)."""
+
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import Executor, ProcessPoolExecutor
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from acrobot_hil.cli.common import resolve_config
+from acrobot_hil.cli.errors import fail
+from acrobot_hil.control import CONTROLLER_KINDS
+
+
+def roa(
+    controller: Annotated[str, typer.Option(help=f"Controller kind: {', '.join(CONTROLLER_KINDS)}.")] = "kapitza",
+    config: Annotated[Path | None, typer.Option(help="Config file (default configs/paper.yaml).")] = None,
+    grid: Annotated[int, typer.Option(help="Grid points per axis (θ_p in ±90°, θ_a in ±180°).")] = 61,
+    duration: Annotated[float, typer.Option(help="Simulated time per case (s).")] = 10.0,
+    torque_limit: Annotated[float | None, typer.Option(help="|τ_a| limit (N·m); default limits.torque.")] = None,
+    workers: Annotated[int, typer.Option(help="Processes (ProcessPoolExecutor); 0 = this process.")] = 0,
+    chunk: Annotated[int, typer.Option(help="Cases per chunk (bounds memory; one executor task each).")] = 1024,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("roa"),
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Sweep initial postures at rest and classify each: converged, diverged, or helicopter.
+
+    Runs as chunks on a concurrent.futures executor; the library call
+    ``run_roa(..., executor=...)`` accepts any Executor, e.g. Dask's ``Client().get_executor()``.
+    """
+    from dataclasses import replace
+
+    from acrobot_hil.roa import RoaGrid, plot_map, roa_settings, run_roa, summary, write_csv
+
+    if controller not in CONTROLLER_KINDS:
+        fail(f"unknown controller {controller!r}; valid kinds: {', '.join(CONTROLLER_KINDS)}")
+    if grid < 2 or grid > 1001:
+        fail(f"--grid must be between 2 and 1001, got {grid}")
+    if not (0.0 < duration <= 3600.0) or not math.isfinite(duration):
+        fail(f"--duration must be in (0, 3600] s, got {duration}")
+    if torque_limit is not None and not torque_limit > 0.0:
+        fail(f"--torque-limit must be positive, got {torque_limit}")
+    if workers < 0 or chunk < 1:
+        fail("--workers must be >= 0 and --chunk >= 1")
+    cfg = resolve_config(config)
+    limit = cfg.limits.torque if torque_limit is None else torque_limit
+    settings = replace(roa_settings(cfg, duration), chunk_size=chunk)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        fail(f"{out}: cannot create output directory: {err}")
+
+    executor: Executor | None = ProcessPoolExecutor(max_workers=workers) if workers > 0 else None
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    bar = Progress(
+        TextColumn(f"roa {controller}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not progress,
+        transient=True,
+    )
+    try:
+        with bar:
+            task = bar.add_task("sweep", total=1.0)
+            result = run_roa(
+                cfg,
+                controller,
+                RoaGrid.regular(grid, grid),
+                settings,
+                limit,
+                executor=executor,
+                progress=lambda f: bar.update(task, completed=f),
+            )
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    stem = out / f"roa-{controller}"
+    s = summary(result)
+    write_csv(result, stem.with_suffix(".csv"))
+    plot_map(result, stem.with_suffix(".png"))
+    stem.with_suffix(".json").write_text(json.dumps(s, indent=2) + "\n", encoding="utf-8")
+    f = s["fractions"]
+    pk = s["peak_torque_nm_all"]
+    typer.echo(
+        f"{controller}: {s['cases']} cases, {duration:g} s, |τ_a| <= {limit:g} N·m: converged {f['converged']:.1%}, "
+        f"diverged {f['diverged']:.1%}, helicopter {f['helicopter']:.1%}; peak |τ_a| median {pk['p50']:.1f} N·m, "
+        f"max {pk['max']:.1f} N·m; {result.wall_time:.1f} s wall"
+    )
+    typer.echo(f"wrote {stem}.png, {stem}.csv, {stem}.json")

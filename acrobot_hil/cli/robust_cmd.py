@@ -1,0 +1,81 @@
+"""`acrobot-hil robust`: robustness scores per category for each controller (table + plot)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from acrobot_hil.cli.common import resolve_config
+from acrobot_hil.cli.errors import fail
+from acrobot_hil.control import CONTROLLER_KINDS
+
+
+def robust(
+    controller: Annotated[
+        list[str] | None, typer.Option(help="Controller kind (repeatable); default kapitza, lqr, pfl, lqr-integral.")
+    ] = None,
+    config: Annotated[Path | None, typer.Option(help="Config file (default configs/paper.yaml).")] = None,
+    starts: Annotated[int, typer.Option(help="Seeded starts per level.")] = 8,
+    seed: Annotated[int, typer.Option(help="Seed of the starts, noise and pulses.")] = 0,
+    duration: Annotated[float, typer.Option(help="Simulated time per case (s).")] = 10.0,
+    torque_limit: Annotated[
+        float, typer.Option(help="|τ_a| limit (N·m) of every category but 'torque limit'.")
+    ] = 150.0,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("robustness"),
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Model mismatch, friction, noise, delay, torque limit, control rate and torque pulses."""
+    from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+
+    from acrobot_hil.robustness import markdown_table, plot_study, run_study
+
+    kinds = controller or ["kapitza", "lqr", "pfl", "lqr-integral"]
+    bad = [k for k in kinds if k not in CONTROLLER_KINDS]
+    if bad:
+        fail(f"unknown controller {bad[0]!r}; valid kinds: {', '.join(CONTROLLER_KINDS)}")
+    if not 1 <= starts <= 1000:
+        fail(f"--starts must be between 1 and 1000, got {starts}")
+    if not (0.0 < duration <= 600.0) or not math.isfinite(duration):
+        fail(f"--duration must be in (0, 600] s, got {duration}")
+    if not torque_limit > 0.0:
+        fail(f"--torque-limit must be positive, got {torque_limit}")
+    cfg = resolve_config(config)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        fail(f"{out}: cannot create output directory: {err}")
+    results = []
+
+    def updater(task: TaskID) -> Callable[[float], None]:
+        return lambda f: bar.update(task, completed=f)
+
+    bar = Progress(
+        TextColumn("{task.description}"), BarColumn(), TimeElapsedColumn(), disable=not progress, transient=True
+    )
+    with bar:
+        for kind in kinds:
+            task = bar.add_task(f"robust {kind}", total=1.0)
+            results.append(
+                run_study(
+                    cfg,
+                    kind,
+                    starts=starts,
+                    seed=seed,
+                    duration=duration,
+                    torque_limit=torque_limit,
+                    progress=updater(task),
+                )
+            )
+    table = markdown_table(results)
+    (out / "robustness.md").write_text(table, encoding="utf-8")
+    (out / "robustness.json").write_text(
+        json.dumps({r.controller: r.category_scores() for r in results}, indent=2) + "\n", encoding="utf-8"
+    )
+    plot_study(results, out / "robustness.png")
+    typer.echo(table, nl=False)
+    typer.echo(f"wrote {out}/robustness.md, robustness.json, robustness.png")

@@ -1,0 +1,329 @@
+"""`acrobot-hil run`: wires bus, boot, loop, recorder and emulator together and owns every exit path.
+
+Exit paths, each ending with the torque off:
+  * boot failure          → ``Booter.safe_off`` (disable the drive, NMT pre-operational), exit 3;
+  * end of duration       → in-loop stop (zero torque, quick stop, disable), NMT pre-operational, exit 0;
+  * SIGINT / SIGTERM      → the same controlled stop, exit 0 (a requested stop is a clean end);
+  * safety trip           → the same controlled stop, exit 4;
+  * exception in the loop → ``emergency_off`` (zero-torque quick stop, disable, SYNC, NMT), exit 1;
+  * the process dies      → the drive's own RPDO / SYNC / heartbeat watchdogs (firmware side).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import sys
+import uuid
+from collections.abc import Callable
+from contextlib import ExitStack, suppress
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from acrobot_hil.bus import Transport, TransportError, open_transport
+from acrobot_hil.canopen import CONTROLWORD, Command, NmtCommand, nmt_message, sync_message
+from acrobot_hil.command import RpdoEncoder, TorqueScale
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control import make_controller
+from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
+from acrobot_hil.runtime.boot import Booter, BootError
+from acrobot_hil.runtime.layout import BusLayout, LayoutError
+from acrobot_hil.runtime.loop import CyclicLoop, LoopResult
+from acrobot_hil.runtime.scheduling import RealtimeSetup, setup_realtime
+from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
+from acrobot_hil.runtime.status import StatusLine, table
+
+EXIT_OK = 0
+EXIT_EXCEPTION = 1
+EXIT_USAGE = 2
+EXIT_BOOT = 3
+EXIT_SAFETY = 4
+
+
+class EmulatorLike(Protocol):
+    def start(self) -> None: ...
+    def stop(self) -> None: ...
+
+
+TruthCallback = Callable[[Any], None]
+EmulatorFactory = Callable[[AcrobotConfig, Transport, TruthCallback], EmulatorLike]
+
+
+@dataclass
+class RunOptions:
+    interface: str | None = None  # None (and no channel) = built-in emulator on a virtual bus
+    channel: str | None = None
+    out: Path | None = None  # None = logs/run-<UTC>.mcap; Path("-") would be odd: refused by the CLI
+    dry_run: bool = False
+    show_status: bool = True
+    stop: StopRequest = field(default_factory=StopRequest)
+    # Tests hook the emulator (fault injection, the watchdog test) through this.
+    emulator_factory: EmulatorFactory | None = None
+
+    @property
+    def builtin(self) -> bool:
+        return self.interface is None and self.channel is None
+
+
+@dataclass
+class RunOutcome:
+    exit_code: int
+    message: str | None  # one-line error, None on a clean run
+    log_path: Path | None
+    result: LoopResult | None = None
+    summary: list[tuple[str, str]] = field(default_factory=list)
+    realtime: RealtimeSetup | None = None
+    boot_steps: list[str] = field(default_factory=list)
+
+
+def default_log_path(now: _dt.datetime | None = None) -> Path:
+    now = now or _dt.datetime.now(_dt.UTC)
+    return Path("logs") / f"run-{now.strftime('%Y%m%dT%H%M%S.%f')[:-3]}Z.mcap"
+
+
+def builtin_emulator(cfg: AcrobotConfig, transport: Transport, on_truth: TruthCallback) -> EmulatorLike:
+    """The emulator of an in-process run. Ground truth comes through the callback, not as frames:
+    three frames fewer per cycle on a bus that deep-copies every frame for every receiver."""
+    from firmware_sim import Emulator  # the plant lives outside the controller package
+
+    emu_cfg = cfg.model_copy(update={"emulator": cfg.emulator.model_copy(update={"truth_frames": False})})
+    emulator: EmulatorLike = Emulator(emu_cfg, transport, on_truth=on_truth)
+    return emulator
+
+
+def emergency_off(cfg: AcrobotConfig, layout: BusLayout, transport: Transport) -> list[str]:
+    """Torque off without the loop: zero-torque quick stop, disable voltage, one SYNC so a synchronous
+    RPDO takes effect, then NMT pre-operational. Each frame on its own; never raises."""
+    problems: list[str] = []
+    enc = RpdoEncoder(layout.drive_rpdo1.cob_id, layout.drive_rpdo1.map, TorqueScale(cfg.bus.rated_torque))
+    frames = [
+        enc.message(CONTROLWORD[Command.QUICK_STOP], 0.0)[0],
+        sync_message(),
+        enc.message(CONTROLWORD[Command.DISABLE_VOLTAGE], 0.0)[0],
+        sync_message(),
+        *(nmt_message(NmtCommand.ENTER_PRE_OPERATIONAL, n) for n in sorted(layout.nodes)),
+    ]
+    for msg in frames:
+        try:
+            transport.send(msg)
+        except Exception as err:  # the bus itself may be what failed
+            problems.append(str(err))
+    return problems
+
+
+def _pre_operational(layout: BusLayout, transport: Transport) -> None:
+    for node in sorted(layout.nodes):
+        with suppress(TransportError):
+            transport.send(nmt_message(NmtCommand.ENTER_PRE_OPERATIONAL, node))
+
+
+class Service:
+    def __init__(self, cfg: AcrobotConfig, opts: RunOptions, echo: Callable[[str], None] | None = None) -> None:
+        self.cfg, self.opts = cfg, opts
+        self.echo = echo or (lambda line: print(line, file=sys.stderr))
+        self.lockstep = self._lockstep()
+
+    def _lockstep(self) -> bool:
+        pacing = self.cfg.runtime.pacing
+        if pacing == "auto":
+            return self.opts.builtin and self.cfg.emulator.clock == "lockstep"
+        return pacing == "lockstep"
+
+    def run(self) -> RunOutcome:
+        cfg, opts = self.cfg, self.opts
+        try:
+            layout = BusLayout.from_config(cfg.bus)
+        except LayoutError as err:
+            return RunOutcome(EXIT_USAGE, str(err), None)
+        interface = opts.interface or ("virtual" if opts.builtin else cfg.bus.interface)
+        channel = opts.channel or (
+            f"acrobot-hil-{os.getpid()}-{uuid.uuid4().hex[:8]}" if opts.builtin else cfg.bus.channel
+        )
+        try:
+            controller = make_controller(cfg.controller.kind, cfg)
+        except ValueError as err:
+            return RunOutcome(EXIT_USAGE, str(err), None)
+        log_path = opts.out or default_log_path()
+        with ExitStack() as stack:
+            try:
+                transport = open_transport(interface, channel, cfg.bus.bitrate)
+            except TransportError as err:
+                return RunOutcome(EXIT_BOOT, str(err), None)
+            stack.callback(transport.close)
+            emulator: EmulatorLike | None = None
+            if opts.builtin:
+                emu_transport = open_transport("virtual", channel)
+                stack.callback(emu_transport.close)
+                factory = opts.emulator_factory or builtin_emulator
+                emulator = factory(cfg, emu_transport, lambda sample: self._truth(sample))
+                emulator.start()
+                stack.callback(emulator.stop)
+            meta = RunMetadata.collect(
+                command="run",
+                interface=interface,
+                channel=channel,
+                rate_hz=cfg.bus.cycle_rate,
+                extra={
+                    "controller": cfg.controller.kind,
+                    "pacing": "lockstep" if self.lockstep else "wall",
+                    "dry_run": str(opts.dry_run).lower(),
+                    "emulator": "built-in" if opts.builtin else "none",
+                },
+            )
+            try:
+                recorder = Recorder.open(log_path, metadata=meta, config=cfg)
+            except RecorderError as err:
+                return RunOutcome(EXIT_USAGE, str(err), None)
+            stack.callback(recorder.close)
+            self._recorder = recorder
+            status = StatusLine(cfg.runtime.status_rate_hz) if opts.show_status else None
+            loop = CyclicLoop(
+                cfg,
+                layout,
+                transport,
+                controller,
+                lockstep=self.lockstep,
+                stop=opts.stop,
+                dry_run=opts.dry_run,
+                log=recorder.log,
+                status=status,
+            )
+            if cfg.runtime.log_frames:
+                transport.add_tap(loop.frame_tap)
+            outcome = self._boot_and_loop(layout, transport, channel, loop, recorder)
+            outcome.log_path = log_path
+            recorder_stats = recorder.close()
+            outcome.summary = self._summary(outcome, loop, interface, channel, recorder_stats)
+        return outcome
+
+    _recorder: Recorder | None = None
+
+    def _truth(self, sample: Any) -> None:
+        """Emulator thread: log the plant's ground truth (the recorder's log is thread-safe, never blocks)."""
+        rec = self._recorder
+        if rec is not None:
+            rec.log(
+                topics.EMULATOR_TRUTH,
+                sample.t,
+                {
+                    "theta_p": sample.theta_p,
+                    "theta_a": sample.theta_a,
+                    "omega_p": sample.omega_p,
+                    "omega_a": sample.omega_a,
+                    "tau_applied": sample.tau_applied,
+                },
+            )
+
+    def _boot_and_loop(
+        self, layout: BusLayout, transport: Transport, channel: str, loop: CyclicLoop, recorder: Recorder
+    ) -> RunOutcome:
+        cfg, opts = self.cfg, self.opts
+
+        def safety(kind: str, reason: str, cycle: int = 0) -> None:
+            recorder.log(
+                topics.SAFETY_EVENTS, loop.cycle * loop.period, {"kind": kind, "reason": reason, "cycle": cycle}
+            )
+
+        booter = Booter(cfg, layout, transport, channel, log=lambda line: self.echo(f"boot: {line}"))
+        with stop_on_signals(opts.stop):
+            try:
+                boot = booter.run()
+            except BootError as err:
+                problems = booter.safe_off()
+                safety("torque_off", f"boot failed: {err}")
+                for problem in problems:
+                    self.echo(f"warning: safe-off: {problem}")
+                return RunOutcome(EXIT_BOOT, str(err), None, boot_steps=booter.report.steps)
+            except BaseException:
+                booter.safe_off()
+                raise
+            booter.heartbeat.stop()  # the loop sends the controller's heartbeat from here on
+            if opts.stop.requested:  # a signal during boot: nothing ran yet, switch off and leave
+                booter.safe_off()
+                safety("signal", opts.stop.reason or "stop requested")
+                return RunOutcome(EXIT_OK, None, None, boot_steps=boot.steps)
+            rt = setup_realtime(cfg.runtime.scheduling, lambda w: self.echo(f"warning: {w}"))
+            old_switch = sys.getswitchinterval()
+            # The recorder's writer thread holds the GIL while it encodes; a short switch interval bounds
+            # how long the loop waits for it after waking (default 5 ms would be five whole cycles).
+            sys.setswitchinterval(min(old_switch, max(cfg.bus.cycle_period / 10.0, 5e-5)))
+            try:
+                result = loop.run()
+            except BaseException as err:
+                problems = emergency_off(cfg, layout, transport)
+                kind = "signal" if isinstance(err, KeyboardInterrupt) else "exception"
+                reason = f"{type(err).__name__}: {err}"
+                safety(kind, reason, loop.cycle)
+                safety("torque_off", "emergency off after " + kind, loop.cycle)
+                if not isinstance(err, Exception):
+                    raise
+                extra = f" (emergency off problems: {'; '.join(problems)})" if problems else ""
+                return RunOutcome(
+                    EXIT_EXCEPTION, f"loop failed at cycle {loop.cycle}: {reason}; torque off{extra}", None, realtime=rt
+                )
+            finally:
+                sys.setswitchinterval(old_switch)
+                rt.restore()
+            _pre_operational(layout, transport)
+            if result.trip is not None and result.stop_reason == result.trip.kind:
+                code, message = EXIT_SAFETY, f"safety stop: {result.trip.line()}"
+            else:
+                code, message = EXIT_OK, None
+            return RunOutcome(code, message, None, result=result, realtime=rt, boot_steps=boot.steps)
+
+    def _summary(
+        self, outcome: RunOutcome, loop: CyclicLoop, interface: str, channel: str, rec: Any
+    ) -> list[tuple[str, str]]:
+        cfg = self.cfg
+        rows: list[tuple[str, str]] = [
+            (
+                "bus",
+                f"{interface} {channel} @ {cfg.bus.cycle_rate:g} Hz ({'lockstep' if self.lockstep else 'wall clock'})",
+            ),
+            ("controller", cfg.controller.kind + (" (dry run: zero torque)" if self.opts.dry_run else "")),
+        ]
+        r = outcome.result
+        if r is not None:
+            s = r.stats.summary()
+
+            def us(p: Any) -> str:
+                return f"p50 {p.p50 * 1e6:.0f} µs, p99 {p.p99 * 1e6:.0f} µs, max {p.max * 1e6:.0f} µs"
+
+            rows += [
+                ("cycles", f"{r.cycles} ({r.run_cycles} balancing, {r.cycles - r.run_cycles} stopping)"),
+                ("stop", r.stop_reason + (f" — {r.trip.reason}" if r.trip is not None else "")),
+                ("wake-up jitter", us(s.jitter) if not self.lockstep else "n/a (lockstep)"),
+                ("SYNC→RPDO", us(s.latency)),
+                ("deadline misses", str(s.misses)),
+                ("TPDOs missing", ", ".join(f"{k} {v}" for k, v in r.missing_tpdos.items())),
+                ("TPDOs late", ", ".join(f"{k} {v}" for k, v in r.late_tpdos.items())),
+                ("bad frames", str(r.bad_frames)),
+                ("torque", f"peak {r.peak_torque:.1f} N·m, clamped {r.clamped_cycles} cycles"),
+                ("final drive state", r.final_drive_state),
+                ("safety events", ", ".join(f"{k} {v}" for k, v in sorted(_count(r.events).items())) or "none"),
+            ]
+        if outcome.realtime is not None:
+            rt = outcome.realtime
+            rows.append(("real-time", ", ".join(rt.applied) or "off"))
+            if rt.unavailable:
+                rows.append(("not permitted", "; ".join(rt.unavailable)))
+        rows.append(("recorder", f"queued {rec.queued}, written {rec.written}, dropped {rec.dropped}"))
+        if outcome.log_path is not None:
+            rows.append(("log", str(outcome.log_path)))
+        return rows
+
+
+def _count(events: list[Any]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for e in events:
+        out[e.kind] = out.get(e.kind, 0) + 1
+    return out
+
+
+def run_service(cfg: AcrobotConfig, opts: RunOptions, echo: Callable[[str], None] | None = None) -> RunOutcome:
+    return Service(cfg, opts, echo).run()
+
+
+def format_summary(rows: list[tuple[str, str]]) -> str:
+    return table(rows)

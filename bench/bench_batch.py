@@ -1,0 +1,138 @@
+"""Batch integrator vs scipy solve_ivp one case at a time, on the same initial conditions, in one run.
+
+Usage: .venv/bin/python bench/bench_batch.py [--json out.json] [--cases 1000] [--duration 0.5]
+       [--repeats 3] [--full-sweep/--no-full-sweep]
+
+Baseline (what a user would write): for each case, ``solve_ivp`` (RK45, rtol 1e-6, atol 1e-9)
+on the closed loop with the controller's scalar ``torque`` evaluated inside the right-hand
+side. Candidate: ``simulate_batch`` (fixed-step RK4 at 1 ms, controller sampled at 1 kHz with
+zero-order hold) over all cases at once. Both use the ``lqr`` controller and the section IV
+plant, no torque limit, so the comparison is about the integrators. Each figure is the median
+of ``--repeats`` runs. ``--full-sweep`` also times the 61×61 × 10 s ROA sweep (target < 120 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control import make_controller
+from acrobot_hil.dynamics import AcrobotModel, JointState, accelerations
+from acrobot_hil.roa import RoaGrid, roa_settings, run_roa
+from acrobot_hil.sim.batch import BatchSettings, simulate_batch
+
+
+def initial_conditions(n: int, seed: int = 0) -> JointState:
+    rng = np.random.default_rng(seed)
+    z = np.zeros(n)
+    return JointState(rng.uniform(-0.02, 0.02, n), rng.uniform(-0.04, 0.04, n), z, z.copy())
+
+
+def run_solve_ivp(cfg: AcrobotConfig, init: JointState, duration: float) -> np.ndarray:
+    m = AcrobotModel.from_params(cfg.plant)
+    ctl = make_controller("lqr", cfg)
+    out = np.empty((len(init.theta_p), 4))
+    for i in range(len(init.theta_p)):
+        ctl.reset()
+
+        def f(t: float, y: np.ndarray) -> list[float]:
+            s = JointState(float(y[0]), float(y[1]), float(y[2]), float(y[3]))
+            ap, aa = accelerations(m, s.theta_p, s.theta_a, s.omega_p, s.omega_a, ctl.torque(s, t))
+            return [s.omega_p, s.omega_a, ap, aa]
+
+        y0 = [float(v[i]) for v in init]
+        sol = solve_ivp(f, (0.0, duration), y0, method="RK45", rtol=1e-6, atol=1e-9)
+        out[i] = sol.y[:, -1]
+    return out
+
+
+def run_batch(cfg: AcrobotConfig, init: JointState, duration: float) -> np.ndarray:
+    st = BatchSettings(duration=duration, step=1e-3, control_rate=1000.0)
+    res = simulate_batch(cfg.plant, lambda: make_controller("lqr", cfg), init, st)
+    return np.stack(res.final, axis=1)
+
+
+def median_time(fn: object, repeats: int) -> tuple[float, list[float], object]:
+    times, result = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = fn()  # type: ignore[operator]
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times, result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=None, help="write the results here as JSON")
+    ap.add_argument("--cases", type=int, default=1000)
+    ap.add_argument("--duration", type=float, default=0.5, help="simulated seconds per case")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--full-sweep", action=argparse.BooleanOptionalAction, default=True)
+    args = ap.parse_args(argv)
+
+    cfg = AcrobotConfig()
+    init = initial_conditions(args.cases)
+    t_ivp, ivp_runs, y_ivp = median_time(lambda: run_solve_ivp(cfg, init, args.duration), args.repeats)
+    t_batch, batch_runs, y_batch = median_time(lambda: run_batch(cfg, init, args.duration), args.repeats)
+    ratio = t_ivp / t_batch
+    diff = float(np.max(np.abs(np.asarray(y_ivp) - np.asarray(y_batch))))
+    print(f"{args.cases} cases × {args.duration:g} s: solve_ivp one by one {t_ivp:.2f} s, batch {t_batch:.2f} s")
+    print(f"ratio {ratio:.1f}x (target >= 50x); max |final state difference| {diff:.2e} (ZOH vs continuous control)")
+    rows = [
+        {
+            "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s",
+            "value": t_batch,
+            "unit": "s",
+            "baseline": "solve_ivp per case",
+            "baseline_value": t_ivp,
+            "ratio": ratio,
+        }
+    ]
+    full: dict[str, object] = {}
+    if args.full_sweep:
+        grid = RoaGrid.regular(61, 61)
+        r = run_roa(cfg, "lqr", grid, roa_settings(cfg, 10.0), 150.0)
+        full = {"cases": 61 * 61, "duration_s": 10.0, "wall_s": r.wall_time, "target_s": 120.0}
+        print(f"full ROA sweep 61×61 × 10 s (lqr, one process): {r.wall_time:.1f} s (target < 120 s)")
+        rows.append(
+            {
+                "metric": "ROA sweep 61×61 × 10 s (lqr)",
+                "value": r.wall_time,
+                "unit": "s",
+                "baseline": "target",
+                "baseline_value": 120.0,
+                "ratio": 120.0 / r.wall_time,
+            }
+        )
+    out = {
+        "cases": args.cases,
+        "duration_s": args.duration,
+        "repeats": args.repeats,
+        "solve_ivp_s": {"median": t_ivp, "runs": ivp_runs},
+        "batch_s": {"median": t_batch, "runs": batch_runs},
+        "ratio": ratio,
+        "target_ratio": 50.0,
+        "max_final_difference": diff,
+        "full_sweep": full,
+        "rows": rows,
+        "load_average": os.getloadavg(),
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+    }
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,132 @@
+"""Benchmark: does logging disturb a 1 kHz control loop?
+
+A 1 kHz absolute-deadline loop (sleep to t0 + k·T, then a little control-like
+work) is run alternately without and with the recorder, several times in the
+same process. With logging on, every cycle logs what a real run logs: state,
+command, CoM, loop timing, drive status and four CAN frames (9 records per
+cycle). The wake-up jitter (actual wake-up − deadline) of every cycle is
+recorded; the script reports per-mode medians over the repeats of p50/p99/max
+side by side, the ratio of the p99s, and the recorder's drop count.
+
+Target: p99 with logging at most 10 % above p99 without.
+
+    .venv/bin/python bench/bench_logging.py [--seconds 5] [--repeats 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from acrobot_hil.config import AcrobotConfig
+from acrobot_hil.dynamics import AcrobotModel, com_state
+from acrobot_hil.recorder import Recorder, RunMetadata, topics
+
+PERIOD = 1e-3
+
+
+def _loop(seconds: float, rec: Recorder | None, model: AcrobotModel) -> np.ndarray:
+    n = round(seconds / PERIOD)
+    jitter = np.empty(n)
+    t0 = time.perf_counter() + 0.01
+    for k in range(n):
+        deadline = t0 + k * PERIOD
+        delay = deadline - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        now = time.perf_counter()
+        jitter[k] = now - deadline
+        # Control-like work in both modes: a CoM evaluation and a torque.
+        th = 0.01 * math.sin(k * 1e-3)
+        c = com_state(model, th, -th, 0.01, -0.01)
+        tau = -100.0 * c.theta_s - 10.0 * c.omega_s
+        if rec is not None:
+            t = k * PERIOD
+            rec.log(topics.STATE, t, {"theta_p": th, "theta_a": -th, "omega_p": 0.01, "omega_a": -0.01})
+            rec.log(topics.COMMAND, t, {"tau_a": tau, "tau_raw": tau})
+            rec.log(
+                topics.COM,
+                t,
+                {"theta_s": c.theta_s, "r_s": c.r_s, "omega_s": c.omega_s, "r_dot": c.r_dot, "T_s": None, "R_s": None},
+            )
+            rec.log(
+                topics.LOOP_TIMING,
+                t,
+                {"cycle": k, "wakeup_jitter": jitter[k], "sync_to_rpdo": 2e-4, "deadline_miss": False},
+            )
+            rec.log(
+                topics.DRIVE_STATUS,
+                t,
+                {
+                    "statusword": 0x0237,
+                    "state": "OPERATION_ENABLED",
+                    "mode_display": 10,
+                    "torque_actual": tau,
+                    "emcy_code": None,
+                },
+            )
+            for cob, direction in ((0x080, "tx"), (0x201, "tx"), (0x181, "rx"), (0x182, "rx")):
+                rec.log(
+                    topics.CAN_FRAMES,
+                    t,
+                    {
+                        "arbitration_id": cob,
+                        "is_extended": False,
+                        "dlc": 8,
+                        "data": "0011223344556677",
+                        "direction": direction,
+                        "bus_time": t,
+                    },
+                )
+    return jitter
+
+
+def _stats(j: np.ndarray) -> dict[str, float]:
+    return {
+        "p50_us": float(np.percentile(j, 50) * 1e6),
+        "p99_us": float(np.percentile(j, 99) * 1e6),
+        "max_us": float(j.max() * 1e6),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0, help="length of each run (s)")
+    ap.add_argument("--repeats", type=int, default=4, help="runs per mode, interleaved")
+    args = ap.parse_args()
+    model = AcrobotModel.from_params(AcrobotConfig().plant)
+    runs: dict[str, list[dict[str, float]]] = {"off": [], "on": []}
+    dropped = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(args.repeats):
+            runs["off"].append(_stats(_loop(args.seconds, None, model)))
+            path = Path(tmp) / f"run{r}.mcap"
+            with Recorder.open(path, RunMetadata.collect(command="bench"), AcrobotConfig()) as rec:
+                runs["on"].append(_stats(_loop(args.seconds, rec, model)))
+            dropped += rec.stats.dropped
+            print(
+                f"repeat {r + 1}: off p99 {runs['off'][-1]['p99_us']:.0f} us, on p99 {runs['on'][-1]['p99_us']:.0f} us",
+                flush=True,
+            )
+    med = {mode: {k: statistics.median(s[k] for s in runs[mode]) for k in runs[mode][0]} for mode in runs}
+    print(f"{'':8}{'p50 (us)':>10}{'p99 (us)':>10}{'max (us)':>10}")
+    for mode in ("off", "on"):
+        m = med[mode]
+        print(f"{'log ' + mode:8}{m['p50_us']:10.0f}{m['p99_us']:10.0f}{m['max_us']:10.0f}")
+    ratio = med["on"]["p99_us"] / med["off"]["p99_us"]
+    print(
+        json.dumps(
+            {"median": med, "p99_ratio_on_off": ratio, "target_ratio": 1.10, "dropped": dropped, "records_per_cycle": 9}
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

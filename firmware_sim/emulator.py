@@ -1,0 +1,351 @@
+"""The emulator: drive node + encoder node + true plant behind one ``Transport``.
+
+Clock modes
+-----------
+``lockstep``: the plant advances exactly one communication period (0x1006, default the bus
+cycle period) per SYNC received, with RK4 sub-steps of ``emulator.step``, and *then* both
+nodes sample it. Nothing depends on the machine's speed, so a lockstep run is a deterministic
+function of the frames received.
+
+``wall``: the plant follows the wall clock; before any frame is processed and on every poll
+the plant is integrated up to "now" with the torque demand in force.
+
+Per SYNC k (both modes):
+  1. plant advanced to SYNC k with the demand set at SYNC k-1 (lockstep: one period exactly);
+  2. timed faults due at the new plant time fire;
+  3. drive: RPDO deadline check, apply RPDOs received since SYNC k-1, ramps, new demand, sample;
+  4. encoder: sample;
+  5. TPDOs of both nodes (state at SYNC k), then ground truth.
+An RPDO received between SYNC k and SYNC k+1 therefore acts on the plant from SYNC k+1 on: one
+cycle of command delay, as on a real CST drive.
+
+With ``hold_until_enabled`` (default) the plant is held at its initial state - a hand holding
+the pendulum - until the SYNC at which the drive first reaches Operation enabled; plant time
+(and every ``*_at`` fault time) counts from that SYNC.
+
+Ground truth: ``Emulator.truth`` (latest ``TruthSample``), the ``on_truth`` callback, and - with
+``emulator.truth_frames`` - CAN frames 0x7A0 (θ_p, θ_a float32 rad), 0x7A1 (ω_p, ω_a float32
+rad/s), 0x7A2 (τ applied float32 N·m, SYNC count uint32), sent after the TPDOs of each SYNC.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import can
+
+from acrobot_hil.bus import Transport, TransportError
+from acrobot_hil.canopen import cob
+from acrobot_hil.canopen.cia402 import Obj, State
+from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister
+from acrobot_hil.canopen.nmt import decode_nmt
+from acrobot_hil.canopen.od import load_od
+from acrobot_hil.canopen.sync import decode_sync
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.dynamics import JointState
+from firmware_sim.drive import Cia402Drive
+from firmware_sim.encoder import EncoderNode
+from firmware_sim.faults import FaultInjector
+from firmware_sim.motor import Motor
+from firmware_sim.node import Node
+from firmware_sim.plant import Plant
+
+
+@dataclass(frozen=True, slots=True)
+class TruthSample:
+    """Ground truth at a SYNC: plant time (s), SYNC count, joint state (rad, rad/s), torque applied (N·m)."""
+
+    t: float
+    sync: int
+    theta_p: float
+    theta_a: float
+    omega_p: float
+    omega_a: float
+    tau_applied: float
+
+
+@dataclass
+class EmulatorCounters:
+    frames_rx: int = 0
+    syncs: int = 0
+    malformed: int = 0  # frames whose DLC/contents no node could use (emulator level: NMT, SYNC, RTR, ...)
+    unknown_cob_id: int = 0  # not a CANopen function this network uses
+    foreign: int = 0  # normal traffic of other nodes (their heartbeats, SDOs, PDOs): ignored
+    tx_errors: int = 0
+    internal_errors: int = 0
+
+
+class Emulator:
+    """Drive (CiA 402) and encoder (CiA 406) nodes with the Acrobot behind them, on one transport.
+
+    Drive it from a thread (``start``/``stop``) or synchronously (``process_frame``/``poll``/``step``).
+    ``clock`` is the wall-clock source (seconds, monotonic) for heartbeats and watchdogs.
+    """
+
+    def __init__(
+        self,
+        cfg: AcrobotConfig,
+        transport: Transport,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        on_truth: Callable[[TruthSample], None] | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.transport = transport
+        self.clock = clock
+        self.on_truth = on_truth
+        bus, emu = cfg.bus, cfg.emulator
+        params = emu.plant if emu.plant is not None else cfg.plant
+        ini = emu.initial if emu.initial is not None else cfg.sim.initial
+        self.lockstep = emu.clock == "lockstep"
+        self.plant = Plant(
+            params, JointState(ini.theta_p, ini.theta_a, ini.omega_p, ini.omega_a), emu.step or cfg.sim.step
+        )
+        self.motor = Motor(emu.motor, params.gear_ratio)
+        self.faults = FaultInjector(emu.faults)
+        self.counters = EmulatorCounters()
+        self.drive = Cia402Drive(
+            load_od(bus.eds_path("drive"), bus.drive_node_id), self._send, bus, emu, self.plant, self.motor
+        )
+        self.encoder = EncoderNode(load_od(bus.eds_path("encoder"), bus.encoder_node_id), self._send, bus, self.plant)
+        self.nodes: tuple[Node, ...] = (self.drive, self.encoder)
+        self._node_ids = {bus.drive_node_id, bus.encoder_node_id}
+        self.truth: TruthSample | None = None
+        self.released = not emu.hold_until_enabled
+        self._wall_ref: float | None = None
+        self._delayed: list[tuple[float, int, can.Message]] = []
+        self._seq = itertools.count()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self.last_error: str | None = None
+        self.booted = False
+
+    # ---- output ------------------------------------------------------------------------------------------
+    def _transmit(self, msg: can.Message) -> None:
+        try:
+            self.transport.send(msg)
+        except TransportError:
+            self.counters.tx_errors += 1
+
+    def _send(self, msg: can.Message, kind: str) -> None:
+        if kind == "pdo" and self.faults.active:
+            out, delay = self.faults.filter_tx(msg)
+            if out is None:
+                return
+            if delay > 0.0:
+                heapq.heappush(self._delayed, (self.clock() + delay, next(self._seq), out))
+                return
+            msg = out
+        self._transmit(msg)
+
+    # ---- lifecycle ---------------------------------------------------------------------------------------
+    def boot(self) -> None:
+        """Power on both nodes: boot-up messages, PRE-OPERATIONAL."""
+        now = self.clock()
+        for node in self.nodes:
+            node.boot(now)
+        if self.released and not self.lockstep:
+            self._wall_ref = now
+        self.booted = True
+
+    def start(self) -> None:
+        """Boot (if needed) and run in a daemon thread until ``stop``."""
+        if self._thread is not None:
+            return
+        if not self.booted:
+            self.boot()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="firmware-sim", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+
+    def __enter__(self) -> Emulator:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.step(0.0005)
+            except TransportError as err:
+                self.last_error = str(err)
+                self.counters.tx_errors += 1
+                time.sleep(0.01)  # a failed bus read must not spin
+
+    def step(self, timeout: float) -> bool:
+        """Receive at most one frame (waiting up to ``timeout`` s), process it, then poll. True if a frame came."""
+        msg = self.transport.recv(timeout)
+        if msg is not None:
+            self.process_frame(msg)
+        self.poll()
+        return msg is not None
+
+    # ---- time --------------------------------------------------------------------------------------------
+    def _catch_up(self, now: float) -> None:
+        if self.lockstep or not self.released:
+            return
+        if self._wall_ref is None:
+            self._wall_ref = now
+        dt = now - self._wall_ref
+        if dt > 0.0:
+            self.plant.advance(dt, self.motor, self.drive.demand)
+            self._wall_ref = now
+            self._fire_events()
+
+    def poll(self) -> None:
+        """Time-driven work: plant catch-up (wall), heartbeats, watchdogs, SDO timeouts, delayed frames."""
+        now = self.clock()
+        try:
+            self._catch_up(now)
+            for node in self.nodes:
+                node.poll(now)
+        except Exception as err:
+            self._internal_error(err)
+        while self._delayed and self._delayed[0][0] <= now:
+            self._transmit(heapq.heappop(self._delayed)[2])
+
+    def _fire_events(self) -> None:
+        for event in self.faults.due_events(self.plant.t):
+            if event == "encoder_glitch":
+                self.encoder.glitch_counts = self.cfg.emulator.faults.encoder_glitch_counts
+            elif event == "overcurrent":
+                self.drive.fault(EmcyCode.CONTINUOUS_OVERCURRENT, ErrorRegister.CURRENT, immediate=True)
+            elif event == "heartbeat_loss":
+                for node in self.nodes:
+                    node.heartbeat_enabled = False
+
+    def _internal_error(self, err: Exception) -> None:
+        # Safety never depends on the happy path: an emulator bug trips the drive like a firmware fault.
+        self.counters.internal_errors += 1
+        self.last_error = f"{type(err).__name__}: {err}"
+        try:
+            self.drive.fault(EmcyCode.SOFTWARE, ErrorRegister.MANUFACTURER, immediate=True)
+        except Exception:
+            self.drive.demand = 0.0
+            self.motor.cut()
+
+    # ---- frames ------------------------------------------------------------------------------------------
+    def process_frame(self, msg: can.Message) -> None:
+        """Handle one received frame: every bad frame is counted, none raises."""
+        now = self.clock()
+        self.counters.frames_rx += 1
+        try:
+            self._catch_up(now)
+            self._dispatch(msg, now)
+        except Exception as err:
+            self._internal_error(err)
+
+    def _dispatch(self, msg: can.Message, now: float) -> None:
+        if msg.is_error_frame or msg.is_remote_frame:
+            self.counters.malformed += 1  # RTR is not used by this network; error frames carry nothing
+            return
+        if msg.is_extended_id:
+            self.counters.unknown_cob_id += 1
+            return
+        can_id = msg.arbitration_id
+        if can_id == cob.NMT_COB_ID:
+            req = decode_nmt(bytes(msg.data))
+            if req is None:
+                self.counters.malformed += 1
+                return
+            for node in self.nodes:
+                if req.node_id in (0, node.node_id):
+                    node.on_nmt(req.command, now)
+            return
+        if can_id == cob.SYNC_COB_ID:
+            self._on_sync(bytes(msg.data), now)
+            return
+        if self.faults.active and can_id in self.drive.pdo.rpdos:
+            filtered = self.faults.filter_rx(msg)
+            if filtered is None:
+                return
+            msg = filtered
+        for node in self.nodes:
+            if node.handle(msg, now):
+                return
+        kind = cob.classify(can_id)
+        if kind.function in ("OTHER", "LSS") or kind.node_id in self._node_ids:
+            self.counters.unknown_cob_id += 1
+        else:
+            self.counters.foreign += 1
+
+    def _on_sync(self, data: bytes, now: float) -> None:
+        ok, counter = decode_sync(data)
+        expects_counter = self.drive.store.get_int(Obj.SYNC_COUNTER_OVERFLOW) > 1
+        if not ok or (counter is not None) != expects_counter:
+            self.counters.malformed += 1
+            for node in self.nodes:
+                node.emcy(EmcyCode.SYNC_LENGTH, ErrorRegister.COMMUNICATION)
+            if not ok:
+                return  # DLC >= 2: not a SYNC at all
+        self.counters.syncs += 1
+        if self.faults.sync_ignored(self.counters.syncs):
+            return
+        if self.lockstep and self.released:
+            period_us = self.drive.store.get_int(Obj.COMM_CYCLE_PERIOD) or self.cfg.bus.cycle_period_us
+            self.plant.advance(period_us * 1e-6, self.motor, self.drive.demand)
+        # The torque that acted over the cycle just ended (before this SYNC's commands change it).
+        tau_applied = self.motor.torque
+        self.drive.measured_torque = tau_applied
+        if self.released:
+            self._fire_events()
+        self.drive.on_sync(counter, now)
+        self.encoder.on_sync(counter, now)
+        if not self.released and self.drive.state is State.OPERATION_ENABLED:
+            self.released = True
+            self._wall_ref = now
+        self._publish_truth(tau_applied)
+
+    def _publish_truth(self, tau_applied: float) -> None:
+        s = self.plant.state
+        sample = TruthSample(self.plant.t, self.counters.syncs, s.theta_p, s.theta_a, s.omega_p, s.omega_a, tau_applied)
+        self.truth = sample
+        if self.on_truth is not None:
+            self.on_truth(sample)
+        if self.cfg.emulator.truth_frames:
+            base = cob.TRUTH_COB_ID_BASE
+            for i, payload in enumerate(
+                (
+                    struct.pack("<ff", s.theta_p, s.theta_a),
+                    struct.pack("<ff", s.omega_p, s.omega_a),
+                    struct.pack("<fL", tau_applied, sample.sync & 0xFFFFFFFF),
+                )
+            ):
+                self._transmit(can.Message(arbitration_id=base + i, is_extended_id=False, data=payload))
+
+    # ---- diagnostics -------------------------------------------------------------------------------------
+    def stats(self) -> dict[str, Any]:
+        """Every counter: emulator, per node, faults."""
+        return {
+            "emulator": asdict(self.counters),
+            "drive": asdict(self.drive.counters) | {"sdo_aborts": self.drive.sdo.aborts_sent},
+            "encoder": asdict(self.encoder.counters) | {"sdo_aborts": self.encoder.sdo.aborts_sent},
+            "faults": asdict(self.faults.counters),
+        }
+
+
+def decode_truth(frames: dict[int, bytes]) -> tuple[float, float, float, float, float, int] | None:
+    """(θ_p, θ_a, ω_p, ω_a, τ, sync) from the three truth frames keyed by COB-ID; None if one is missing."""
+    base = cob.TRUTH_COB_ID_BASE
+    try:
+        tp, ta = struct.unpack("<ff", frames[base])
+        wp, wa = struct.unpack("<ff", frames[base + 1])
+        tau, sync = struct.unpack("<fL", frames[base + 2])
+    except (KeyError, struct.error):
+        return None
+    return tp, ta, wp, wa, tau, sync

@@ -1,0 +1,45 @@
+"""Helpers for on-bus runtime tests: the real service against the real emulator on a virtual bus."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.config import AcrobotConfig, load_config
+from acrobot_hil.recorder.reader import read_log
+from acrobot_hil.runtime.service import RunOptions, RunOutcome, run_service
+
+REPO = Path(__file__).resolve().parents[2]
+
+# Robust to machine stalls: a loaded CI box can freeze a process for ~0.3 s, which is not what
+# most tests are about (the watchdog tests keep the real times).
+CALM_BUS = {"heartbeat_consumer_ms": 3000}
+CALM_EMU = {"lockstep_sync_timeout_s": 3.0}
+
+
+def paper_config(calm: bool = True, **sections: Any) -> AcrobotConfig:
+    """configs/paper.yaml with nested overrides; real-time setup off (tests share the process)."""
+    cfg = load_config(REPO / "configs" / "paper.yaml")
+    overrides: dict[str, Any] = {"runtime": {"scheduling": {"realtime": False}}}
+    if calm:
+        overrides["bus"] = dict(CALM_BUS)
+        overrides["emulator"] = dict(CALM_EMU)
+    for key, value in sections.items():
+        overrides[key] = {**overrides.get(key, {}), **value}
+    return with_overrides(cfg, overrides)
+
+
+Logs = dict[str, list[tuple[int, dict[str, Any]]]]
+
+
+def read_all(path: Path) -> Logs:
+    logs: Logs = {}
+    for topic, t_ns, msg in read_log(path):
+        logs.setdefault(topic, []).append((t_ns, msg))
+    return logs
+
+
+def run(cfg: AcrobotConfig, path: Path, **opts: Any) -> tuple[RunOutcome, Logs]:
+    out = run_service(cfg, RunOptions(out=path, show_status=False, **opts), echo=lambda _line: None)
+    return out, (read_all(path) if path.exists() else {})
