@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import resource
 import statistics
 import subprocess
@@ -120,7 +121,10 @@ def main() -> None:
             sys.exit(f"analyze failed with exit code {res.returncode}")
         verdict = json.loads(res.stdout)["kapitza"]["verdict"]
         print(f"run {run + 1}: {times[-1]:.1f} s — {verdict}", flush=True)
-    rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    rss_mb = usage.ru_maxrss / 1024
+    cpu_per_run = (usage.ru_utime + usage.ru_stime) / max(1, args.runs)
+    load = os.getloadavg()[0]
     print(
         json.dumps(
             {
@@ -131,6 +135,9 @@ def main() -> None:
                 "min_s": min(times),
                 "max_s": max(times),
                 "peak_rss_mb": rss_mb,
+                "cpu_s_per_run": cpu_per_run,
+                "cpus": os.cpu_count(),
+                "load_avg_1min_at_end": load,
                 "target_s": 30.0,
             },
             indent=2,

@@ -1,14 +1,17 @@
 """Batch integrator vs scipy solve_ivp one case at a time, on the same initial conditions, in one run.
 
-Usage: .venv/bin/python bench/bench_batch.py [--json out.json] [--cases 1000] [--duration 0.5]
+Usage: .venv/bin/python bench/bench_batch.py [--json out.json] [--cases 1000] [--duration 0.05]
        [--repeats 3] [--full-sweep/--no-full-sweep]
 
-Baseline (what a user would write): for each case, ``solve_ivp`` (RK45, rtol 1e-6, atol 1e-9)
-on the closed loop with the controller's scalar ``torque`` evaluated inside the right-hand
-side. Candidate: ``simulate_batch`` (fixed-step RK4 at 1 ms, controller sampled at 1 kHz with
-zero-order hold) over all cases at once. Both use the ``lqr`` controller and the section IV
-plant, no torque limit, so the comparison is about the integrators. Each figure is the median
-of ``--repeats`` runs. ``--full-sweep`` also times the 61×61 × 10 s ROA sweep (target < 120 s).
+Baselines (what a user would write), one case at a time with the controller's scalar ``torque``:
+``solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) once per 1 ms control period with the torque held,
+i.e. the same sampled loop as the batch (the like-for-like baseline, and the ratio the target
+refers to); and ``solve_ivp`` once per case with the torque evaluated inside the right-hand side
+(no hold: cheaper, because RK45 then takes ~10 ms steps, but a different model).
+Candidate: ``simulate_batch`` (fixed-step RK4 at 1 ms, controller sampled at 1 kHz, zero-order
+hold) over all cases at once. All use the ``lqr`` controller and the section IV plant, no torque
+limit, so the comparison is about the integrators. Each figure is the median of ``--repeats``
+runs. ``--full-sweep`` also times the 61×61 × 10 s ROA sweep (target < 120 s).
 """
 
 from __future__ import annotations
@@ -33,26 +36,41 @@ from acrobot_hil.sim.batch import BatchSettings, simulate_batch
 
 
 def initial_conditions(n: int, seed: int = 0) -> JointState:
+    # Inside the LQR basin (about ±0.75° in θ_p): diverging cases would make solve_ivp crawl.
     rng = np.random.default_rng(seed)
     z = np.zeros(n)
-    return JointState(rng.uniform(-0.02, 0.02, n), rng.uniform(-0.04, 0.04, n), z, z.copy())
+    return JointState(rng.uniform(-0.005, 0.005, n), rng.uniform(-0.01, 0.01, n), z, z.copy())
 
 
-def run_solve_ivp(cfg: AcrobotConfig, init: JointState, duration: float) -> np.ndarray:
+def run_solve_ivp(cfg: AcrobotConfig, init: JointState, duration: float, zoh: bool) -> np.ndarray:
+    """One case at a time. ``zoh``: the same sampled loop as the batch (torque held per 1 ms
+    period, one solve_ivp call per period); otherwise the torque is evaluated continuously
+    inside the right-hand side (cheaper, but a different model of the loop)."""
     m = AcrobotModel.from_params(cfg.plant)
     ctl = make_controller("lqr", cfg)
+    period = 1e-3
     out = np.empty((len(init.theta_p), 4))
     for i in range(len(init.theta_p)):
         ctl.reset()
+        y = np.array([float(v[i]) for v in init])
+        if zoh:
+            for k in range(round(duration / period)):
+                tau = ctl.torque(JointState(*(float(v) for v in y)), k * period)
 
-        def f(t: float, y: np.ndarray) -> list[float]:
-            s = JointState(float(y[0]), float(y[1]), float(y[2]), float(y[3]))
+                def held(t: float, x: np.ndarray, tau: float = tau) -> list[float]:
+                    ap, aa = accelerations(m, float(x[0]), float(x[1]), float(x[2]), float(x[3]), tau)
+                    return [float(x[2]), float(x[3]), ap, aa]
+
+                y = solve_ivp(held, (k * period, (k + 1) * period), y, rtol=1e-6, atol=1e-9).y[:, -1]
+            out[i] = y
+            continue
+
+        def f(t: float, x: np.ndarray) -> list[float]:
+            s = JointState(float(x[0]), float(x[1]), float(x[2]), float(x[3]))
             ap, aa = accelerations(m, s.theta_p, s.theta_a, s.omega_p, s.omega_a, ctl.torque(s, t))
             return [s.omega_p, s.omega_a, ap, aa]
 
-        y0 = [float(v[i]) for v in init]
-        sol = solve_ivp(f, (0.0, duration), y0, method="RK45", rtol=1e-6, atol=1e-9)
-        out[i] = sol.y[:, -1]
+        out[i] = solve_ivp(f, (0.0, duration), y, method="RK45", rtol=1e-6, atol=1e-9).y[:, -1]
     return out
 
 
@@ -75,28 +93,40 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None, help="write the results here as JSON")
     ap.add_argument("--cases", type=int, default=1000)
-    ap.add_argument("--duration", type=float, default=0.5, help="simulated seconds per case")
+    ap.add_argument("--duration", type=float, default=0.05, help="simulated seconds per case")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--full-sweep", action=argparse.BooleanOptionalAction, default=True)
     args = ap.parse_args(argv)
 
     cfg = AcrobotConfig()
     init = initial_conditions(args.cases)
-    t_ivp, ivp_runs, y_ivp = median_time(lambda: run_solve_ivp(cfg, init, args.duration), args.repeats)
+    t_zoh, zoh_runs, y_zoh = median_time(lambda: run_solve_ivp(cfg, init, args.duration, True), args.repeats)
+    t_ivp, ivp_runs, _ = median_time(lambda: run_solve_ivp(cfg, init, args.duration, False), args.repeats)
     t_batch, batch_runs, y_batch = median_time(lambda: run_batch(cfg, init, args.duration), args.repeats)
-    ratio = t_ivp / t_batch
-    diff = float(np.max(np.abs(np.asarray(y_ivp) - np.asarray(y_batch))))
-    print(f"{args.cases} cases × {args.duration:g} s: solve_ivp one by one {t_ivp:.2f} s, batch {t_batch:.2f} s")
-    print(f"ratio {ratio:.1f}x (target >= 50x); max |final state difference| {diff:.2e} (ZOH vs continuous control)")
+    ratio = t_zoh / t_batch
+    ratio_cont = t_ivp / t_batch
+    diff = float(np.max(np.abs(np.asarray(y_zoh) - np.asarray(y_batch))))
+    print(f"{args.cases} cases × {args.duration:g} s, median of {args.repeats}:")
+    print(f"  solve_ivp one by one, same 1 kHz zero-order hold: {t_zoh:.2f} s -> ratio {ratio:.1f}x (target >= 50x)")
+    print(f"  solve_ivp one by one, torque inside the RHS (no hold): {t_ivp:.2f} s -> ratio {ratio_cont:.1f}x")
+    print(f"  batch RK4: {t_batch:.3f} s; max |final state difference| vs ZOH solve_ivp {diff:.2e}")
     rows = [
+        {
+            "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s, 1 kHz ZOH",
+            "value": t_batch,
+            "unit": "s",
+            "baseline": "solve_ivp per case, per control period",
+            "baseline_value": t_zoh,
+            "ratio": ratio,
+        },
         {
             "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s",
             "value": t_batch,
             "unit": "s",
-            "baseline": "solve_ivp per case",
+            "baseline": "solve_ivp per case, continuous torque (no hold)",
             "baseline_value": t_ivp,
-            "ratio": ratio,
-        }
+            "ratio": ratio_cont,
+        },
     ]
     full: dict[str, object] = {}
     if args.full_sweep:
@@ -118,9 +148,11 @@ def main(argv: list[str] | None = None) -> int:
         "cases": args.cases,
         "duration_s": args.duration,
         "repeats": args.repeats,
-        "solve_ivp_s": {"median": t_ivp, "runs": ivp_runs},
+        "solve_ivp_zoh_s": {"median": t_zoh, "runs": zoh_runs},
+        "solve_ivp_continuous_s": {"median": t_ivp, "runs": ivp_runs},
         "batch_s": {"median": t_batch, "runs": batch_runs},
         "ratio": ratio,
+        "ratio_continuous": ratio_cont,
         "target_ratio": 50.0,
         "max_final_difference": diff,
         "full_sweep": full,

@@ -42,7 +42,7 @@ from acrobot_hil.canopen.cia402 import (
     supported_modes_bits,
 )
 from acrobot_hil.canopen.cob import rpdo_cob_id, tpdo_cob_id
-from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister
+from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister, emcy_name
 from acrobot_hil.canopen.nmt import heartbeat_consumer_entry
 from acrobot_hil.canopen.od import pdo_entry
 from acrobot_hil.canopen.pdo import COB_ID_INVALID, parse_entry_spec
@@ -220,7 +220,7 @@ class Cia402Drive(Node):
 
     def abort_connection(self, code: int, immediate: bool) -> None:
         """Loss of the controller: EMCY ``code`` and the 0x6007 reaction (while torque can flow)."""
-        self.watchdog_events.append((EmcyCode(code).name.lower(), self.sync_count))
+        self.watchdog_events.append((emcy_name(code), self.sync_count))
         option = self.store.get_int(Obj.ABORT_CONNECTION_OPTION)
         if self.state not in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE) or option == 0:
             self.emcy(code, ErrorRegister.COMMUNICATION)

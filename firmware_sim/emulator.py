@@ -186,6 +186,9 @@ class Emulator:
                 self.last_error = str(err)
                 self.counters.tx_errors += 1
                 time.sleep(0.01)  # a failed bus read must not spin
+            except Exception as err:  # never let the emulator thread die silently with torque on
+                self._internal_error(err)
+                time.sleep(0.01)
 
     def step(self, timeout: float) -> bool:
         """Receive at most one frame (waiting up to ``timeout`` s), process it, then poll. True if a frame came."""

@@ -145,8 +145,6 @@ class Node:
             )
             self.counters.emcy_sent += 1
             self._last_emcy = now
-            if inhibit == 0.0:
-                continue
 
     # ---- NMT -----------------------------------------------------------------------------------------------
     def boot(self, now: float) -> None:

@@ -68,7 +68,8 @@ class ObjectStore:
     # internal access (no access-type checks: the device itself may write read-only objects)
     def get(self, index: int, subindex: int = 0) -> Value:
         hook = self.read_hooks.get((index, subindex))
-        return hook() if hook is not None else self.values[(index, subindex)]
+        # An object a lab's own EDS lacks reads as 0 internally (over SDO it is still "does not exist").
+        return hook() if hook is not None else self.values.get((index, subindex), 0)
 
     def get_int(self, index: int, subindex: int = 0) -> int:
         v = self.get(index, subindex)

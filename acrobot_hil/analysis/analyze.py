@@ -123,6 +123,7 @@ class AnalysisResult:
             effective = {
                 "u_corr_tangential_whole_run_J": self.u_corr_t_whole,
                 "u_corr_radial_whole_run_J": self.u_corr_r_whole,
+                "gravity_scale_J": self.mass * self.g * self.r_mean,
                 "theta_bins_rad": _list(centres),
                 "u_J": _list(self.u_of(centres)),
                 "u_corr_J": _list(ucorr),

@@ -70,6 +70,9 @@ def markdown(r: AnalysisResult, plots: list[str]) -> str:
         lines += [
             f"- whole-run correction from the fast tangential force: {_f(r.u_corr_t_whole, 'J')}; "
             f"radial: {_f(r.u_corr_r_whole, 'J')}",
+            f"- for scale: gravity's potential m_s g r̄_s = {_f(r.mass * r.g * r.r_mean, 'J')} "
+            f"(correction/gravity = {_f(r.u_corr_t_whole / (r.mass * r.g * r.r_mean))}); a Kapitza-type "
+            "stabilisation needs the correction's curvature in θ to exceed that of gravity",
             f"- {len(r.windows.t_center)} sliding windows of {_f(r.windows.window_s, 's')}; "
             "U_eff against the slow CoM angle is in `u_eff.png` and `summary.json`.",
             "- This is a first-order averaging estimate, not a stability proof: it holds only as far as the "

@@ -17,7 +17,8 @@ from acrobot_hil.control import CONTROLLER_KINDS
 
 def robust(
     controller: Annotated[
-        list[str] | None, typer.Option(help="Controller kind (repeatable); default kapitza, lqr, pfl, lqr-integral.")
+        list[str] | None,
+        typer.Option(help="Controller kind (repeatable); default kapitza, kapitza-literal, lqr, pfl, lqr-integral."),
     ] = None,
     config: Annotated[Path | None, typer.Option(help="Config file (default configs/paper.yaml).")] = None,
     starts: Annotated[int, typer.Option(help="Seeded starts per level.")] = 8,
@@ -34,7 +35,7 @@ def robust(
 
     from acrobot_hil.robustness import markdown_table, plot_study, run_study
 
-    kinds = controller or ["kapitza", "lqr", "pfl", "lqr-integral"]
+    kinds = controller or ["kapitza", "kapitza-literal", "lqr", "pfl", "lqr-integral"]
     bad = [k for k in kinds if k not in CONTROLLER_KINDS]
     if bad:
         fail(f"unknown controller {bad[0]!r}; valid kinds: {', '.join(CONTROLLER_KINDS)}")

@@ -72,9 +72,10 @@ class RuntimeConfig(StrictModel):
         default=1.0, description="Lockstep: wait for the first TPDO after SYNC (s); also the wait while stopping."
     )
     lockstep_tpdo_gap: PositiveFloat = Field(
-        default=0.05,
+        default=0.5,
         description="Lockstep: once one TPDO of a SYNC is in, wait at most this long (s) for the others "
-        "(the nodes send them in one burst, so a longer gap means a lost frame).",
+        "(the nodes send them in one burst, so a longer gap means a lost frame). Long enough to ride "
+        "out a stall of a loaded machine, which would otherwise break lockstep's determinism.",
     )
     max_angle_step: PositiveFloat = Field(
         default=0.05,

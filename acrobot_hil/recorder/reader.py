@@ -18,13 +18,15 @@ bytes, so work is bounded by the file size.
 from __future__ import annotations
 
 import io
+import itertools
 import json
+import math
 import multiprocessing
+import operator
 import os
 import re
 import struct
 import threading
-import warnings
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -479,50 +481,69 @@ _NUMERIC_TYPES = {"number", "integer", "boolean", "null"}
 _SEPARATORS = bytes.maketrans(b'{}",:', b"     ")
 
 
-_STRING_VALUE = re.compile(rb'"[^"]*"')
+_JSON_WORDS = {b"null": math.nan, b"true": 1.0, b"false": 0.0}
+
+
+def _json_scalar(token: bytes) -> float:
+    word = _JSON_WORDS.get(token)
+    return float(token) if word is None else word
 
 
 class _NumericLayout:
     """Fast decoding of a topic's numeric fields, for payloads written in schema order.
 
-    A regular expression checks that every payload is exactly ``{"k1":v1,...,"kn":vn}``
-    with the schema's keys in order, numbers/booleans/null where the schema has
-    them and plain strings (no quotes, escapes, commas, colons or braces) where
-    it has strings; then keys and strings are blanked and numpy parses all
-    values at once (strings read as NaN: callers that need them take the JSON
-    path). Any payload that does not match sends the whole batch down the
-    general JSON path, so the fast path cannot misattribute values.
+    One regular expression, ``{"k1":(v1),...,"kn":(vn)}`` with the schema's keys
+    in order (numbers/booleans/null where the schema has them, plain strings
+    without quotes, escapes, commas, colons or braces where it has strings),
+    is run over the whole decompressed chunk: it finds every payload of the
+    topic without a Python loop, and numpy parses all captured numbers at once.
+    The result is used only if it found exactly the indexed number of messages
+    and the matches cover exactly the payloads' bytes; otherwise the batch takes
+    the general JSON path, so the fast path cannot misattribute values.
     """
 
     def __init__(self, keys: Sequence[str], is_string: Sequence[bool]) -> None:
         self.keys = list(keys)
-        self.has_strings = any(is_string)
+        self.numeric = [i for i, st in enumerate(is_string) if not st]
         parts = [
-            f'"{re.escape(k)}":' + ('"[^"\\\\,:{}]*"' if st else '[^,{}"]*')
+            f'"{re.escape(k)}":' + ('"([^"\\\\,:{}]*)"' if st else '([^,{}"]*)')
             for k, st in zip(self.keys, is_string, strict=True)
         ]
-        self.pattern = re.compile(("(?:\\{" + ",".join(parts) + "\\})*").encode())
-        self.key_tokens = [f'"{k}":'.encode() for k in self.keys]
+        self.pattern = re.compile(("\\{" + ",".join(parts) + "\\}").encode())
+        # Bytes of one payload outside the captured values: braces, keys, commas, string quotes.
+        self.template_len = 2 + sum(len(f'"{k}":') for k in self.keys) + len(self.keys) - 1 + 2 * sum(is_string)
+        self.pick = operator.itemgetter(*self.numeric) if len(self.numeric) > 1 else None
 
-    def decode(self, joined: bytes, n: int) -> np.ndarray | None:
-        k = len(self.keys)
+    def decode(self, buf: bytes, n: int, payload_bytes: int) -> np.ndarray | None:
+        """(n, number of numeric fields) values, or None if the chunk does not fit the layout."""
+        k = len(self.numeric)
         if n == 0:
             return np.zeros((0, k))
-        # Values cannot contain "{", so n opening braces and a full match mean n well-formed payloads.
-        if joined.count(b"{") != n or self.pattern.fullmatch(joined) is None:
+        rows = self.pattern.findall(buf)
+        if len(rows) != n:
             return None
-        text = joined
-        for tok in self.key_tokens:
-            text = text.replace(tok, b" ")
-        if self.has_strings:
-            text = _STRING_VALUE.sub(b" nan ", text)
-        text = text.replace(b"null", b"nan").replace(b"true", b"1").replace(b"false", b"0").translate(_SEPARATORS)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # numpy warns (and stops) on a token it cannot parse
-            values = np.fromstring(text, dtype=np.float64, sep=" ")
-        if values.size != n * k:
+        if len(self.keys) == 1:
+            rows = [(r,) for r in rows]
+        captured = sum(map(len, itertools.chain.from_iterable(rows)))
+        if captured + n * self.template_len != payload_bytes:
             return None
-        return values.reshape(n, k)
+        values: Iterator[bytes]
+        if self.pick is not None and k < len(self.keys):
+            values = itertools.chain.from_iterable(map(self.pick, rows))
+        elif k == 1 and len(self.keys) > 1:
+            idx = self.numeric[0]
+            values = (r[idx] for r in rows)
+        else:
+            values = itertools.chain.from_iterable(rows)
+        tokens = list(values)
+        try:
+            parsed = np.fromiter(map(float, tokens), np.float64, n * k)  # float() parses bytes in C
+        except ValueError:
+            try:
+                parsed = np.fromiter(map(_json_scalar, tokens), np.float64, n * k)
+            except ValueError:
+                return None
+        return parsed.reshape(n, k)
 
 
 def _numeric_layout(topic: str) -> _NumericLayout | None:
@@ -630,22 +651,30 @@ def read_columns(
     limit = info.truncated_at if info.truncated_at is not None else size + 1
     times: dict[str, list[np.ndarray]] = {}
     parts: dict[str, dict[str, list[np.ndarray]]] = {}
-    for pieces, _ in results:
-        for offset, topic, lt, cols in pieces:
-            if offset >= limit:
-                continue
-            times.setdefault(topic, []).append(lt)
-            dest = parts.setdefault(topic, {})
-            for name, arr in cols.items():
-                dest.setdefault(name, []).append(arr)
+    all_pieces = sorted((p for pieces, _ in results for p in pieces), key=lambda p: p[0])  # file order
+    results = [([], r[1]) for r in results]
+    for offset, topic, lt, cols in all_pieces:
+        if offset >= limit:
+            continue
+        times.setdefault(topic, []).append(lt)
+        dest = parts.setdefault(topic, {})
+        for name, arr in cols.items():
+            dest.setdefault(name, []).append(arr)
+    del all_pieces
     _count_topics(info, times)
     start = info.start_ns
     result: dict[str, Columns] = {}
-    for topic, lts in times.items():
-        lt = np.concatenate(lts)
-        order = np.argsort(lt, kind="stable")
-        cols = {name: np.concatenate(arrs)[order] for name, arrs in parts.get(topic, {}).items()}
-        lt = lt[order]
+    for topic in list(times):
+        lt = np.concatenate(times.pop(topic))
+        # Workers return their chunks interleaved; pieces are concatenated once and sorted only if needed.
+        order = None if np.all(np.diff(lt) >= 0) else np.argsort(lt, kind="stable")
+        cols = {}
+        for name, arrs in parts.pop(topic, {}).items():
+            col = np.concatenate(arrs)
+            arrs.clear()
+            cols[name] = col if order is None else col[order]
+        if order is not None:
+            lt = lt[order]
         result[topic] = Columns(topic, (lt - start) / 1e9, lt, cols)
     return result, info
 
@@ -684,18 +713,22 @@ def _batch_columns(
             info.skipped_encodings.add(reader.channel_encoding.get(cid, "?"))
             continue
         n = len(lt)
-        joined = _gather(buf, s, e)
         cols: dict[str, np.ndarray] = {}
         if topic not in layouts:
             layouts[topic] = _numeric_layout(topic)
         layout = layouts[topic]
-        table = layout.decode(joined, n) if layout is not None and not (objs & set(wanted[topic])) else None
+        table = None
+        if layout is not None and not (objs & set(wanted[topic])):
+            table = layout.decode(buf, n, int((e - s).sum()))
         if table is not None and layout is not None:
             for name in wanted[topic]:
-                cols[name] = table[:, layout.keys.index(name)].copy() if name in layout.keys else np.full(n, np.nan)
+                if name in layout.keys and layout.keys.index(name) in layout.numeric:
+                    cols[name] = table[:, layout.numeric.index(layout.keys.index(name))].copy()
+                else:
+                    cols[name] = np.full(n, np.nan)
             out[topic] = (lt, cols)
             continue
-        items = _bulk_json(joined, n)
+        items = _bulk_json(_gather(buf, s, e), n)
         if items is None:
             items = [_decode_one(buf[a:b]) for a, b in zip(s.tolist(), e.tolist(), strict=True)]
         for name in wanted[topic]:

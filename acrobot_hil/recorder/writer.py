@@ -48,6 +48,7 @@ from acrobot_hil.recorder.metadata import (
 
 PROFILE = ""  # no ROS profile: plain json + jsonschema
 _BATCH = 16  # records encoded per GIL hold in the writer thread (~0.2 ms)
+_YIELD_S = 2e-4  # pause between batches: caps the writer at ~30 k records/s, a 1 kHz run logs ~10 k/s
 
 
 class RecorderError(Exception):
@@ -256,7 +257,9 @@ class Recorder:
                         break
                     self._wake.wait(0.002)
                 else:
-                    time.sleep(0)  # hand the GIL to the control loop between batches
+                    # A real (if short) sleep, not sleep(0): it blocks in the kernel, so a control loop
+                    # waiting for the GIL gets it now instead of after the 5 ms switch interval.
+                    time.sleep(_YIELD_S)
         except Exception as err:  # disk full, I/O error: keep the loop alive, report at close
             self._error = f"{self.path}: write failed: {err}"
 

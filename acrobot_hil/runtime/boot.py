@@ -192,7 +192,6 @@ class Booter:
         self.heartbeat = HeartbeatProducer(
             transport, cfg.bus.controller_node_id, cfg.bus.heartbeat_producer_ms / 1000.0
         )
-        self.may_be_enabled = False  # set once a controlword that can enable the drive went out
         self.booted: set[int] = set()
 
     def _other(self, msg: can.Message) -> None:
@@ -344,8 +343,6 @@ class Booter:
             time.sleep(0.001)
 
     def _controlword(self, command: Command) -> None:
-        if command is Command.ENABLE_OPERATION or command is Command.SWITCH_ON:
-            self.may_be_enabled = True
         w = SdoWrite(self.layout.bus.drive_node_id, Obj.CONTROLWORD, 0, "u16", CONTROLWORD[command], command.value)
         self._write(w)
 

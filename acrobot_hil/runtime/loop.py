@@ -192,7 +192,16 @@ class CyclicLoop:
                     "R_s": virtual.R_s,
                 },
             )
-        if self.rt.log_frames:
+        self._log_frames(t, frames)
+
+    def flush_frames(self, t: float) -> None:
+        """Log the frames the tap has collected so far (used when boot fails before any cycle)."""
+        frames, self._frames = self._frames, []
+        self._log_frames(t, frames)
+
+    def _log_frames(self, t: float, frames: list[tuple[can.Message, str]]) -> None:
+        log = self._log
+        if log is not None and self.rt.log_frames:
             for msg, direction in frames:
                 log(
                     topics.CAN_FRAMES,

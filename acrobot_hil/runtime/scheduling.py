@@ -13,6 +13,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -139,3 +140,21 @@ def setup_realtime(cfg: Scheduling, warn: Callable[[str], None] | None = None) -
     if message and warn is not None:
         warn(message)
     return rt
+
+
+def promote_threads(names: tuple[str, ...], priority: int, rt: RealtimeSetup) -> list[str]:
+    """Give this process's helper threads (by name) SCHED_FIFO just below the loop.
+
+    Only done when the loop itself got SCHED_FIFO. Why: a helper thread holding the GIL while
+    the OS preempts it for unrelated load would block the real-time loop (priority inversion
+    through the GIL); at FIFO the whole process outranks ordinary load. Returns what was promoted.
+    """
+    if not any(a.startswith("SCHED_FIFO") for a in rt.applied):
+        return []
+    done: list[str] = []
+    for thread in threading.enumerate():
+        if thread.name in names and thread.native_id is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(thread.native_id, os.SCHED_FIFO, os.sched_param(max(1, priority)))
+                done.append(thread.name)
+    return done

@@ -30,7 +30,7 @@ from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 from acrobot_hil.runtime.boot import Booter, BootError
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
 from acrobot_hil.runtime.loop import CyclicLoop, LoopResult
-from acrobot_hil.runtime.scheduling import RealtimeSetup, setup_realtime
+from acrobot_hil.runtime.scheduling import RealtimeSetup, promote_threads, setup_realtime
 from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
 from acrobot_hil.runtime.status import StatusLine, table
 
@@ -151,7 +151,6 @@ class Service:
             except TransportError as err:
                 return RunOutcome(EXIT_BOOT, str(err), None)
             stack.callback(transport.close)
-            emulator: EmulatorLike | None = None
             if opts.builtin:
                 emu_transport = open_transport("virtual", channel)
                 stack.callback(emu_transport.close)
@@ -231,6 +230,7 @@ class Service:
                 boot = booter.run()
             except BootError as err:
                 problems = booter.safe_off()
+                loop.flush_frames(0.0)  # the boot's frames are the evidence of what went wrong
                 safety("torque_off", f"boot failed: {err}")
                 for problem in problems:
                     self.echo(f"warning: safe-off: {problem}")
@@ -243,7 +243,13 @@ class Service:
                 booter.safe_off()
                 safety("signal", opts.stop.reason or "stop requested")
                 return RunOutcome(EXIT_OK, None, None, boot_steps=boot.steps)
-            rt = setup_realtime(cfg.runtime.scheduling, lambda w: self.echo(f"warning: {w}"))
+            # Lockstep has no deadlines to keep: real-time priority there would only take CPU from others.
+            sched = cfg.runtime.scheduling
+            if self.lockstep:
+                sched = sched.model_copy(update={"realtime": False})
+            rt = setup_realtime(sched, lambda w: self.echo(f"warning: {w}"))
+            for name in promote_threads(("firmware-sim", "mcap-recorder"), cfg.runtime.scheduling.priority - 1, rt):
+                rt.applied.append(f"{name} thread SCHED_FIFO")
             old_switch = sys.getswitchinterval()
             # The recorder's writer thread holds the GIL while it encodes; a short switch interval bounds
             # how long the loop waits for it after waking (default 5 ms would be five whole cycles).

@@ -74,6 +74,9 @@ class CycleStats:
     def latency_s(self) -> np.ndarray:
         return self._latency[: self.n] / 1e9
 
+    def miss_flags(self) -> np.ndarray:
+        return self._miss[: self.n].copy()
+
     def summary(self) -> TimingSummary:
         return TimingSummary(
             self.n, Percentiles.of(self.jitter_s()), Percentiles.of(self.latency_s()), int(self.misses)

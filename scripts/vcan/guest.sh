@@ -57,11 +57,14 @@ if [ -n "${GUEST_CMD:-}" ]; then
   sh -c "$GUEST_CMD" >"$RES/pytest.log" 2>&1
 else
   # shellcheck disable=SC2086
-  "$ROOT/.venv/bin/python" -m pytest -m vcan -p no:cacheprovider --junitxml="$RES/junit.xml" $PYTEST_ARGS \
+  "$ROOT/.venv/bin/python" -m pytest -m vcan -p no:cacheprovider --junitxml="$RES/junit.xml" \
+    --basetemp=/run/acrobot/pytest-tmp $PYTEST_ARGS \
     >"$RES/pytest.log" 2>&1
 fi
 rc=$?
 t2=$(cut -d' ' -f1 /proc/uptime)
+# The tests' working files (child outputs, captures, MCAP logs) for the post-mortem on the host.
+[ -d /run/acrobot/pytest-tmp ] && cp -r /run/acrobot/pytest-tmp "$RES/pytest-tmp" 2>/dev/null
 echo "pytest_s=$(awk "BEGIN{print $t2-$t1}")" >>"$RES/timings"
 sync
 echo "$rc" >"$RES/rc"

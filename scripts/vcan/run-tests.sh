@@ -13,7 +13,7 @@
 #   that reason (never passed, and not a failure: the code was not tested).
 #   A VM that booted but whose tests failed, hung or timed out fails the stage.
 #
-# Environment: VCAN_VM_TIMEOUT (s, default 600) bounds the VM run;
+# Environment: VCAN_VM_TIMEOUT (s, default 780) bounds the VM run;
 #              VCAN_FORCE_VM=1 uses the VM even where vcan works natively;
 #              VCAN_GUEST_CMD='...' runs that shell command in the prepared VM instead of pytest (diagnostics).
 set -uo pipefail
@@ -22,7 +22,7 @@ ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
 cd "$ROOT" || exit 2
 PY="$ROOT/.venv/bin/python"
 TESTS=(tests/vcan)
-VM_TIMEOUT="${VCAN_VM_TIMEOUT:-600}"
+VM_TIMEOUT="${VCAN_VM_TIMEOUT:-780}"
 START=$(date +%s)
 
 say() { printf 'vcan: %s\n' "$*"; }

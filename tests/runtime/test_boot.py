@@ -70,6 +70,9 @@ def test_sdo_abort_is_reported_with_object_and_code(tmp_path: Path) -> None:
     assert out.message == "drive (node 2) refused heartbeat producer time 0x1017:00 = 100 (SDO abort 0x06090030)"
     _assert_left_off(cap.emulator)
     assert any(m["kind"] == "torque_off" for _, m in logs["/safety/events"])
+    # The boot's frames are in the log, down to the aborted SDO (server→client 0x582, command 0x80).
+    sdo_aborts = [m for _, m in logs["/can/frames"] if m["arbitration_id"] == 0x582 and m["data"].startswith("80")]
+    assert sdo_aborts and sdo_aborts[0]["data"].endswith("30000906")
 
 
 def test_refused_mode_cst(tmp_path: Path) -> None:

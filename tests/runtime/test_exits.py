@@ -70,6 +70,7 @@ def _kinds(logs: Any) -> list[str]:
 
 def test_sigint_in_process_gives_a_controlled_stop(tmp_path: Path) -> None:
     cap = Capture()
+    before = signal.getsignal(signal.SIGINT)
     timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     try:
@@ -83,7 +84,7 @@ def test_sigint_in_process_gives_a_controlled_stop(tmp_path: Path) -> None:
     assert kinds.index("signal") < kinds.index("torque_off") < kinds.index("quick_stop")
     assert cap.emulator is not None and cap.emulator.drive.state is State.SWITCH_ON_DISABLED
     assert cap.emulator.motor.torque == 0.0
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 @pytest.mark.slow

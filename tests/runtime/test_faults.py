@@ -86,7 +86,8 @@ def test_encoder_glitch_is_rejected_and_the_run_goes_on(tmp_path: Path) -> None:
 
 
 def test_dropped_pdos_are_counted(tmp_path: Path) -> None:
-    out, _, _ = _faulted(tmp_path, drop_fraction=0.01, seed=3)
+    # Each lost TPDO costs the lockstep loop its gap wait: keep it short here.
+    out, _, _ = _faulted(tmp_path, runtime={"lockstep_tpdo_gap": 0.05}, drop_fraction=0.01, seed=3)
     assert out.result is not None
     assert sum(out.result.missing_tpdos.values()) > 0
     if out.exit_code != EXIT_OK:  # three drops of one PDO in a row are a genuine loss of feedback
@@ -109,7 +110,7 @@ def test_delayed_tpdos_are_counted_late_in_wall_clock(tmp_path: Path) -> None:
 
 
 def test_corrupted_frames_end_with_torque_off(tmp_path: Path) -> None:
-    out, logs, _ = _faulted(tmp_path, corrupt_fraction=0.02, seed=5)
+    out, logs, _ = _faulted(tmp_path, runtime={"lockstep_tpdo_gap": 0.05}, corrupt_fraction=0.02, seed=5)
     assert out.exit_code in (EXIT_OK, EXIT_SAFETY)
     if out.exit_code == EXIT_SAFETY:
         assert out.result.trip.kind in {

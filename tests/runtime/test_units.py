@@ -100,3 +100,30 @@ def test_signal_sets_stop_request_and_handlers_come_back() -> None:
         time.sleep(0.01)
         assert stop.urgent
     assert signal.getsignal(signal.SIGTERM) is old
+
+
+def test_stop_sequence_phases_and_shortcuts() -> None:
+    from acrobot_hil.canopen import State
+    from acrobot_hil.runtime.stop import CW_DISABLE, CW_ENABLE, CW_QUICK_STOP, Phase, StopSequence
+
+    seq = StopSequence(torque_off_cycles=2, timeout_cycles=10)
+    seq.begin(100, State.OPERATION_ENABLED)
+    assert [seq.step(100 + i, State.OPERATION_ENABLED) for i in range(2)] == [(CW_ENABLE, 0.0)] * 2
+    assert seq.phase is Phase.QUICK_STOP
+    assert seq.step(102, State.OPERATION_ENABLED) == (CW_QUICK_STOP, 0.0)
+    assert seq.step(103, State.QUICK_STOP_ACTIVE) == (CW_QUICK_STOP, 0.0)
+    assert seq.phase is Phase.DISABLE
+    seq.step(104, State.SWITCH_ON_DISABLED)
+    assert seq.step(105, State.SWITCH_ON_DISABLED) == (CW_DISABLE, 0.0)
+    assert seq.phase is Phase.DONE
+    assert [p for p, _ in seq.history] == [Phase.TORQUE_OFF, Phase.QUICK_STOP, Phase.DISABLE, Phase.DONE]
+    faulted = StopSequence(torque_off_cycles=5, timeout_cycles=10)
+    faulted.begin(7, State.FAULT)
+    assert faulted.phase is Phase.DISABLE  # the drive already removed the torque
+    silent = StopSequence(torque_off_cycles=5, timeout_cycles=500)
+    silent.begin(0, None, urgent=True)
+    steps = 0
+    while silent.phase is not Phase.DONE and steps < 50:
+        silent.step(steps, None, urgent=True)
+        steps += 1
+    assert steps <= 4  # no feedback: every phase once, without waiting for confirmation

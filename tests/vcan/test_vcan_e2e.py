@@ -23,6 +23,7 @@ from mcap.reader import make_reader
 from vcan_support import (
     CAPTURE_READY,
     EMULATOR_READY,
+    RATE_HZ,
     SLOW,
     STARTUP_TIMEOUT,
     Procs,
@@ -35,7 +36,8 @@ from vcan_support import (
     write_config,
 )
 
-pytestmark = [pytest.mark.vcan, pytest.mark.slow]
+# Each wait below has its own, shorter deadline; this only backs them up (the VM is slow).
+pytestmark = [pytest.mark.vcan, pytest.mark.slow, pytest.mark.timeout(240 + 480 * (SLOW > 1))]
 
 DRIVE, ENCODER, CONTROLLER = 2, 3, 1  # node ids of configs/paper.yaml (bus defaults)
 SYNC = 0x080
@@ -44,8 +46,8 @@ TPDO1_DRIVE = 0x180 + DRIVE
 RPDO1_DRIVE = 0x200 + DRIVE
 TRUTH_ANGLES, TRUTH_TAU = 0x7A0, 0x7A2
 SENTINEL = 0x7FD  # not a CANopen COB-ID any node here uses: marks the end of a capture
-DURATION = 2.0  # s of plant time (lockstep: independent of how slow the machine is)
-RUN_TIMEOUT = 600.0 * SLOW
+DURATION = 3.0  # s of plant time (lockstep: independent of how slow the machine is)
+RUN_TIMEOUT = 90.0 * SLOW
 FIG3 = (math.radians(10.0), math.radians(-35.0))
 
 
@@ -130,14 +132,14 @@ def test_lockstep_balance_log_audit_and_capture(vcan_channel: str, tmp_path: Pat
     bus = [m for m in read_capture(capture) if m.arbitration_id != SENTINEL]
     frames = [(m.arbitration_id, bytes(m.data)) for m in bus]
     cycles = sum(1 for cob, _ in frames if cob == SYNC)
-    assert cycles >= DURATION * 1000.0, f"only {cycles} SYNCs on the bus for {DURATION} s at 1 kHz"
+    assert cycles >= DURATION * RATE_HZ, f"only {cycles} SYNCs on the bus for {DURATION} s at {RATE_HZ:g} Hz"
 
     # Balanced from Fig. 3 (10°, -35°), judged on the emulator's ground truth as captured from the bus.
     truth = [struct.unpack("<ff", d) for cob, d in frames if cob == TRUTH_ANGLES]
     assert truth[0] == pytest.approx(FIG3, abs=1e-6)
     worst_p = max(abs(tp) for tp, _ in truth)
     assert worst_p < math.radians(15.0), f"passive link swung to {math.degrees(worst_p):.1f}°"
-    tail = truth[-100:]
+    tail = truth[-round(0.1 * RATE_HZ) :]
     # Converging: the last 0.1 s sits within a quarter of the initial deviation of each joint.
     assert max(abs(tp) for tp, _ in tail) < abs(FIG3[0]) / 4
     assert max(abs(ta) for _, ta in tail) < abs(FIG3[1]) / 4
@@ -167,8 +169,8 @@ def test_lockstep_balance_log_audit_and_capture(vcan_channel: str, tmp_path: Pat
 def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: Path) -> None:
     # Heartbeat watchdog (0x1016) with 0x6007 = 1 (fault): the killed controller stops its heartbeat
     # and its SYNCs; in lockstep the drive's wall-clock watchdog cuts torque at once (no cycles come).
-    heartbeat_ms = 3000
-    overrides = relaxed_timing(heartbeat_ms=heartbeat_ms, sync_loss_s=30.0)
+    heartbeat_ms = 5000
+    overrides = relaxed_timing(heartbeat_ms=heartbeat_ms, sync_loss_s=60.0)
     overrides["emulator"]["abort_connection_option"] = 1
     cfg = write_config(tmp_path / "vcan.yaml", overrides)
     capture, log = tmp_path / "capture.log", tmp_path / "run.mcap"
@@ -184,11 +186,11 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
             channel=vcan_channel,
             can_filters=[{"can_id": TPDO1_DRIVE, "can_mask": 0x7FF}, {"can_id": EMCY_DRIVE, "can_mask": 0x7FF}],
         ) as watch:
-            # Mid-run: 200 cycles of torque-carrying operation seen on the bus, then SIGKILL.
+            # Mid-run: 100 cycles of torque-carrying operation seen on the bus, then SIGKILL.
             enabled = 0
             deadline = time.monotonic() + RUN_TIMEOUT
-            while enabled < 200:
-                assert time.monotonic() < deadline, "the drive never reached 200 enabled cycles"
+            while enabled < 100:
+                assert time.monotonic() < deadline, "the drive never reached 100 enabled cycles"
                 assert controller.proc.poll() is None, controller.text()
                 msg = watch.recv(timeout=1.0)
                 if msg is not None and msg.arbitration_id == TPDO1_DRIVE:

@@ -25,7 +25,10 @@ BIN = Path(sys.executable).parent
 PAPER_CONFIG = REPO / "configs" / "paper.yaml"
 # In the VM everything is ~20-40x slower than on a host; on a host these deadlines are never reached.
 SLOW = 1.0 if not os.environ.get("ACROBOT_VCAN_IN_VM") else 4.0
-STARTUP_TIMEOUT = 120.0 * SLOW
+STARTUP_TIMEOUT = 40.0 * SLOW
+# 250 Hz balances Fig. 3 as well as 1 kHz (checked on the built-in emulator) at a quarter of the
+# frames, which matters on an emulated CPU; the bus, PDO and watchdog logic is the same at any rate.
+RATE_HZ = 250.0
 
 
 def console_script(name: str) -> str:
@@ -46,16 +49,18 @@ def write_config(path: Path, overrides: dict[str, dict[str, object]]) -> Path:
 
 
 def relaxed_timing(
-    heartbeat_ms: int = 3000, sync_loss_s: float = 3.0, rpdo_cycles: int = 10
+    heartbeat_ms: int = 10_000, sync_loss_s: float = 10.0, rpdo_cycles: int = 10
 ) -> dict[str, dict[str, object]]:
     """Wall-clock timeouts wide enough for an emulated CPU; the cycle-counted ones stay as configured.
 
-    Lockstep pacing makes the control itself independent of wall time, but the boot, SDO and
-    heartbeat watchdogs are wall clock and would trip on a machine 30x slower than a real one.
+    Lockstep pacing makes the control itself independent of wall time, but the boot, SDO, SYNC-loss
+    and heartbeat watchdogs are wall clock; on a CPU emulated 30x slower, on a shared host, a process
+    can stall for seconds (a 3 s SYNC-loss limit tripped mid-run in the VM).
     """
     return {
-        "bus": {"heartbeat_consumer_ms": heartbeat_ms, "rpdo_timeout_cycles": rpdo_cycles},
-        "emulator": {"clock": "lockstep", "lockstep_sync_timeout_s": sync_loss_s},
+        "bus": {"heartbeat_consumer_ms": heartbeat_ms, "rpdo_timeout_cycles": rpdo_cycles, "cycle_rate": RATE_HZ},
+        # 0.5 ms RK4 sub-steps (the paper's sims use 0.1 ms) keep the emulated CPU's work per cycle down.
+        "emulator": {"clock": "lockstep", "lockstep_sync_timeout_s": sync_loss_s, "step": 0.0005},
         "runtime": {
             "pacing": "lockstep",
             "boot_timeout": 30.0 * SLOW,
@@ -163,7 +168,7 @@ EMULATOR_READY = "firmware-sim: drive node"
 CAPTURE_READY = "Connected to"
 
 
-def controller_argv(channel: str, config: Path, out: Path, duration: float) -> list[str]:
+def controller_argv(channel: str, config: Path, out: Path, duration: float, rate: float = RATE_HZ) -> list[str]:
     return [
         console_script("acrobot-hil"),
         "run",
@@ -177,6 +182,8 @@ def controller_argv(channel: str, config: Path, out: Path, duration: float) -> l
         "lockstep",
         "--duration",
         f"{duration:g}",
+        "--rate",
+        f"{rate:g}",
         "--out",
         str(out),
         "--no-realtime",

@@ -1,0 +1,307 @@
+"""Loop jitter and SYNC→RPDO latency of `acrobot-hil run` beside an obvious baseline, in one run.
+
+    .venv/bin/python bench/bench_loop.py                 # 500 Hz and 1 kHz, 5 s each, 3 repeats
+    .venv/bin/python bench/bench_loop.py --duration 60   # the issue's target run (60 s at 1 kHz)
+
+Both loops drive the same emulator (``firmware_sim.Emulator``, wall clock) on a python-can
+virtual bus. That bus exists inside one process only, so the emulator runs in a thread of
+the benchmark process (separate processes would need SocketCAN, absent on this kernel, or
+udp_multicast, which this project does not use): the emulator competes for the GIL with the
+loop, which makes these numbers pessimistic for a rig, where the drive is other hardware.
+
+* ours: the service's loop (absolute deadlines with clock_nanosleep, SCHED_FIFO/mlockall/
+  frozen GC where permitted, raw frames through the Transport), with the MCAP recorder on.
+* baseline, written the obvious way: the ``canopen`` library's ``Network`` with a TPDO
+  subscription callback, ``time.sleep`` pacing (relative), same controller, no recorder.
+
+Reported per rate: medians over repeats of wake-up jitter and SYNC→RPDO latency (p50, p99, max)
+and deadline misses (RPDO sent after the next deadline). Drive watchdogs are relaxed so a
+stall of this shared machine shows up as misses instead of ending the run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import statistics
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import can
+import canopen
+import numpy as np
+
+from acrobot_hil.bus import CanTransport, open_transport
+from acrobot_hil.canopen import CONTROLWORD, Command
+from acrobot_hil.canopen.scaling import Scaling
+from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.config import AcrobotConfig, load_config
+from acrobot_hil.control import make_controller
+from acrobot_hil.dynamics import JointState
+from acrobot_hil.runtime.boot import Booter
+from acrobot_hil.runtime.layout import BusLayout
+from acrobot_hil.runtime.service import RunOptions, builtin_emulator, run_service
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+# Register the benchmark's loopback bus as a python-can interface, so `--interface loopback` works
+# through the same open_transport/can.Bus path as socketcan or pcan.
+can.interfaces.BACKENDS["loopback"] = ("loopback_bus", "LoopbackBus")
+can.util.VALID_INTERFACES = frozenset(can.util.VALID_INTERFACES | {"loopback"})  # type: ignore[attr-defined]
+
+
+class EmulatorProcess:
+    """The emulator in a child process, reachable over one loopback TCP connection."""
+
+    def __init__(self, rate: float, duration: float, realtime: bool) -> None:
+        cmd = [sys.executable, __file__, "--serve-emulator", "--rates", str(rate), "--duration", str(duration)]
+        if not realtime:
+            cmd.append("--no-realtime")
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line.startswith("port "):
+            self.proc.kill()
+            raise SystemExit(f"emulator process did not start: {line!r}")
+        self.channel = f"127.0.0.1:{int(line.split()[1])}"
+
+    def close(self) -> None:
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=5)
+
+
+def serve_emulator(rate: float, duration: float, realtime: bool) -> int:
+    """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit)."""
+    import os
+    import socket
+
+    from loopback_bus import LoopbackBus
+
+    from acrobot_hil.bus import CanTransport
+    from firmware_sim.emulator import Emulator
+
+    if realtime:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(70))
+    cfg = bench_config(rate, duration, realtime)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    print(f"port {server.getsockname()[1]}", flush=True)
+    server.settimeout(30)
+    conn, _ = server.accept()
+    emu = Emulator(cfg, CanTransport(LoopbackBus(channel="peer", sock=conn)))
+    emu.start()
+    deadline = time.monotonic() + duration + 60
+    while emu.last_error is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    emu.stop()
+    return 0
+
+
+def bench_config(rate: float, duration: float, realtime: bool, log_frames: bool = True) -> AcrobotConfig:
+    cfg = load_config(REPO / "configs" / "paper.yaml")
+    return with_overrides(
+        cfg,
+        {
+            "bus": {"cycle_rate": rate, "sync_timeout_cycles": 100000, "heartbeat_consumer_ms": 10000},
+            "emulator": {"clock": "wall"},
+            "runtime": {
+                "duration": duration,
+                "pacing": "wall",
+                "tpdo_timeout_cycles": 100000,
+                "max_consecutive_misses": 100000,
+                "scheduling": {"realtime": realtime},
+                "log_frames": log_frames,
+            },
+        },
+    )
+
+
+def summarise(jitter: np.ndarray, latency: np.ndarray, misses: int) -> dict[str, float]:
+    def p(a: np.ndarray, q: float) -> float:
+        return float(np.percentile(a, q)) * 1e6 if a.size else math.nan
+
+    return {
+        "jitter_p50_us": p(jitter, 50),
+        "jitter_p99_us": p(jitter, 99),
+        "jitter_max_us": float(jitter.max()) * 1e6 if jitter.size else math.nan,
+        "latency_p50_us": p(latency, 50),
+        "latency_p99_us": p(latency, 99),
+        "latency_max_us": float(latency.max()) * 1e6 if latency.size else math.nan,
+        "misses": float(misses),
+        "cycles": float(jitter.size),
+    }
+
+
+def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool) -> dict[str, float]:
+    path = out_dir / f"ours-{uuid.uuid4().hex[:6]}.mcap"
+    child = None
+    opts = RunOptions(out=path, show_status=False)
+    if separate:
+        child = EmulatorProcess(cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime)
+        opts = RunOptions(out=path, show_status=False, interface="loopback", channel=child.channel)
+    try:
+        out = run_service(cfg, opts, echo=lambda _l: None)
+    finally:
+        if child is not None:
+            child.close()
+    if out.result is None:
+        raise SystemExit(f"our loop did not run: {out.message}")
+    st = out.result.stats
+    n = out.result.run_cycles  # the balance phase only, as for the baseline
+    return summarise(st.jitter_s()[:n], st.latency_s()[:n], int(st.miss_flags()[:n].sum()))
+
+
+def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
+    """The obvious loop: canopen Network, PDO callback, time.sleep pacing."""
+    child: EmulatorProcess | None = None
+    emu: Any = None
+    if separate:
+        child = EmulatorProcess(cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime)
+        channel = child.channel
+        bus = can.Bus(interface="loopback", channel=channel)
+    else:
+        channel = f"bench-base-{uuid.uuid4().hex[:8]}"
+        emu_t = open_transport("virtual", channel)
+        emu = builtin_emulator(cfg, emu_t, lambda _s: None)
+        emu.start()
+        bus = can.Bus(interface="virtual", channel=channel)
+    layout = BusLayout.from_config(cfg.bus)
+    booter = Booter(cfg, layout, CanTransport(bus, owns_bus=False), channel)
+    booter.run()  # boot is not measured; the same sequencer brings the drive up for both loops
+    booter.heartbeat.stop()
+    network = canopen.Network(bus)
+    network.connect()
+    sc = Scaling.from_bus(cfg.bus)
+    ctrl = make_controller(cfg.controller.kind, cfg)
+    values: dict[int, bytes] = {}
+    got = threading.Event()
+    wanted = {p.cob_id for p in layout.tpdos}
+
+    def on_tpdo(can_id: int, data: bytearray, _timestamp: float) -> None:
+        values[can_id] = bytes(data)
+        if wanted <= values.keys():
+            got.set()
+
+    for cob in wanted:
+        network.subscribe(cob, on_tpdo)
+    period = cfg.bus.cycle_period
+    n = round(cfg.runtime.duration / period)
+    jitter = np.zeros(n)
+    latency = np.zeros(n)
+    misses = 0
+    hb_next = 0.0
+    d1, d2, e1 = (p.cob_id for p in layout.tpdos)
+    rpdo = layout.drive_rpdo1.cob_id
+    # The obvious pacing: after each cycle's work, sleep for what is left of the period.
+    t_next = time.perf_counter() + period
+    for k in range(n):
+        time.sleep(max(0.0, t_next - time.perf_counter()))
+        wake = time.perf_counter()
+        jitter[k] = wake - t_next
+        deadline = t_next
+        values.clear()
+        got.clear()
+        network.sync.transmit()
+        t_sync = time.perf_counter()
+        got.wait(0.6 * period)
+        tau = 0.0
+        if wanted <= values.keys():
+            _sw, pos_a, _tq = struct.unpack("<Hlh", values[d1])
+            vel_a, _mode = struct.unpack("<lb", values[d2])
+            pos_p, vel_p = struct.unpack("<Ll", values[e1])
+            state = JointState(
+                sc.encoder_counts_to_rad(pos_p),
+                sc.drive_counts_to_rad(pos_a),
+                sc.encoder_speed_to_rad_s(vel_p),
+                sc.drive_velocity_to_rad_s(vel_a),
+            )
+            tau = max(-cfg.limits.torque, min(cfg.limits.torque, ctrl.torque(state, k * period)))
+        network.send_message(rpdo, struct.pack("<Hh", 0x000F, sc.torque_to_permille(tau)))
+        t_rpdo = time.perf_counter()
+        latency[k] = t_rpdo - t_sync
+        if t_rpdo > deadline + period:
+            misses += 1
+        if wake >= hb_next:
+            network.send_message(0x700 + cfg.bus.controller_node_id, b"\x05")
+            hb_next = wake + 0.1
+        t_next = wake + period  # relative: each cycle's lateness is forgiven, never caught up
+    network.send_message(rpdo, struct.pack("<Hh", CONTROLWORD[Command.DISABLE_VOLTAGE], 0))
+    network.sync.transmit()
+    network.disconnect()
+    bus.shutdown()
+    if emu is not None:
+        emu.stop()
+        emu_t.close()
+    if child is not None:
+        child.close()
+    return summarise(jitter, latency, misses)
+
+
+def median_of(runs: list[dict[str, float]]) -> dict[str, float]:
+    return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=5.0, help="seconds per run (60 for the target)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rates", default="500,1000")
+    ap.add_argument("--no-realtime", action="store_true", help="our loop without SCHED_FIFO/mlockall")
+    ap.add_argument("--json", type=Path, default=REPO / "bench" / "out" / "bench_loop.json")
+    ap.add_argument("--emulator", choices=("process", "thread"), default="process", help="where the emulator runs")
+    ap.add_argument("--no-log-frames", action="store_true", help="our loop without /can/frames logging")
+    ap.add_argument("--serve-emulator", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.serve_emulator:
+        return serve_emulator(float(args.rates), args.duration, not args.no_realtime)
+    separate = args.emulator == "process"
+    results: dict[str, Any] = {
+        "duration_s": args.duration,
+        "repeats": args.repeats,
+        "emulator": args.emulator,
+        "log_frames": not args.no_log_frames,
+        "rates": {},
+    }
+    with tempfile.TemporaryDirectory() as tmp:
+        for rate in (float(r) for r in args.rates.split(",")):
+            cfg = bench_config(rate, args.duration, not args.no_realtime, not args.no_log_frames)
+            ours, base = [], []
+            for _ in range(args.repeats):  # interleaved, so both see the same machine load
+                ours.append(run_ours(cfg, Path(tmp), separate))
+                base.append(run_baseline(cfg, separate))
+            results["rates"][str(int(rate))] = {"ours": median_of(ours), "baseline": median_of(base)}
+    where = "separate process, loopback TCP" if separate else "in-process thread, virtual bus"
+    print(f"loop benchmark: {args.duration:g} s per run, median of {args.repeats} repeats (emulator: {where})")
+    cols = ("jit p50", "jit p99", "jit max", "lat p50", "lat p99", "lat max")
+    print(f"{'rate':>6} {'loop':<9} " + " ".join(f"{c:>8}" for c in cols) + f" {'misses':>7}")
+    for rate, r in results["rates"].items():
+        for name in ("ours", "baseline"):
+            m = r[name]
+            print(
+                f"{rate:>6} {name:<9} {m['jitter_p50_us']:8.0f} {m['jitter_p99_us']:8.0f} {m['jitter_max_us']:8.0f} "
+                f"{m['latency_p50_us']:8.0f} {m['latency_p99_us']:8.0f} {m['latency_max_us']:8.0f} {m['misses']:7.0f}"
+            )
+        ratio = r["baseline"]["latency_p99_us"] / r["ours"]["latency_p99_us"]
+        print(f"{rate:>6} p99 latency baseline/ours = {ratio:.2f}; all times in µs")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(results, indent=2))
+    print(f"json: {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
