@@ -100,6 +100,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="length of each run (s)")
     ap.add_argument("--repeats", type=int, default=4, help="runs per mode, interleaved")
+    ap.add_argument("--batch", type=int, default=16, help="records the writer encodes per GIL hold")
+    ap.add_argument("--yield-us", type=float, default=200.0, help="writer pause between batches (us)")
     args = ap.parse_args()
     model = AcrobotModel.from_params(AcrobotConfig().plant)
     runs: dict[str, list[dict[str, float]]] = {"off": [], "on": []}
@@ -108,7 +110,9 @@ def main() -> None:
         for r in range(args.repeats):
             runs["off"].append(_stats(_loop(args.seconds, None, model)))
             path = Path(tmp) / f"run{r}.mcap"
-            with Recorder.open(path, RunMetadata.collect(command="bench"), AcrobotConfig()) as rec:
+            meta = RunMetadata.collect(command="bench")
+            opts = {"batch": args.batch, "yield_s": args.yield_us * 1e-6}
+            with Recorder.open(path, meta, AcrobotConfig(), **opts) as rec:
                 runs["on"].append(_stats(_loop(args.seconds, rec, model)))
             dropped += rec.stats.dropped
             print(

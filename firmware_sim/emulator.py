@@ -105,8 +105,9 @@ class Emulator:
         params = emu.plant if emu.plant is not None else cfg.plant
         ini = emu.initial if emu.initial is not None else cfg.sim.initial
         self.lockstep = emu.clock == "lockstep"
+        pushes = emu.disturbances if emu.disturbances is not None else cfg.sim.disturbances
         self.plant = Plant(
-            params, JointState(ini.theta_p, ini.theta_a, ini.omega_p, ini.omega_a), emu.step or cfg.sim.step
+            params, JointState(ini.theta_p, ini.theta_a, ini.omega_p, ini.omega_a), emu.step or cfg.sim.step, pushes
         )
         self.motor = Motor(emu.motor, params.gear_ratio)
         self.faults = FaultInjector(emu.faults)

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import math
 
-from acrobot_hil.config.models import PlantParams
+from acrobot_hil.config.models import PlantParams, TipForce
 from acrobot_hil.dynamics import AcrobotModel, JointState, advance, rk4_step
+from acrobot_hil.dynamics.disturbance import tip_force_at
 from firmware_sim.motor import Motor
 
 
 class Plant:
-    def __init__(self, params: PlantParams, initial: JointState, step: float) -> None:
+    def __init__(
+        self, params: PlantParams, initial: JointState, step: float, disturbances: tuple[TipForce, ...] = ()
+    ) -> None:
         self.model = AcrobotModel.from_params(params)
+        self.disturbances = disturbances  # tip forces on the plant's own clock (the Fig. 4 push)
         self.state = initial
         self.step = step
         self.t = 0.0  # plant time (s)
@@ -25,7 +29,9 @@ class Plant:
         """
         if duration <= 0.0:
             return
-        if motor.ideal:
+        if self.disturbances:
+            new = self._advance_pushed(duration, motor, tau_demand)
+        elif motor.ideal:
             motor.step(tau_demand, duration)
             new = advance(self.model, self.state, motor.torque, duration, self.step)
         else:
@@ -40,3 +46,17 @@ class Plant:
             self.state = new
         else:
             self.diverged = True  # hold the last finite state; the bus must keep carrying numbers
+
+    def _advance_pushed(self, duration: float, motor: Motor, tau_demand: float) -> JointState:
+        """As ``advance``, with the tip force evaluated at every sub-step, as the offline simulator does."""
+        n = max(1, round(duration / self.step))
+        dt = duration / n
+        new = self.state
+        if motor.ideal:
+            motor.step(tau_demand, duration)
+        for j in range(n):
+            if not motor.ideal:
+                motor.step(tau_demand, dt)
+            fx, fy = tip_force_at(self.disturbances, self.t + j * dt)
+            new = rk4_step(self.model, new, motor.torque, dt, fx, fy)
+        return new

@@ -9,7 +9,8 @@ import numpy as np
 
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.recorder import topics
-from acrobot_hil.recorder.reader import Columns, LogError, LogInfo, read_columns
+from acrobot_hil.recorder.columns import Columns, read_columns
+from acrobot_hil.recorder.reader import LogError, LogInfo
 
 WANTED = {
     topics.STATE: ["theta_p", "theta_a", "omega_p", "omega_a"],

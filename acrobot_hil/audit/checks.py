@@ -34,7 +34,8 @@ import numpy as np
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.recorder import topics
-from acrobot_hil.recorder.reader import Columns, LogError, LogInfo, read_columns
+from acrobot_hil.recorder.columns import Columns, read_columns
+from acrobot_hil.recorder.reader import LogError, LogInfo
 
 # Safety events after which the torque must be off (torque_clamp, tpdo_late,
 # deadline_miss are reactions/notes that keep running).

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from acrobot_hil.config.models import InitialState, PlantParams, StrictModel
+from acrobot_hil.config.models import InitialState, PlantParams, StrictModel, TipForce
 
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 
@@ -49,6 +49,9 @@ class EmulatorConfig(StrictModel):
     )
     initial: InitialState | None = Field(default=None, description="Initial state; None = sim.initial.")
     step: PositiveFloat | None = Field(default=None, description="RK4 sub-step (s); None = sim.step.")
+    disturbances: tuple[TipForce, ...] | None = Field(
+        default=None, description="Tip forces on the true plant, plant time (s); None = sim.disturbances."
+    )
     motor: MotorModel = MotorModel()
     faults: FaultConfig = FaultConfig()
     abort_connection_option: int = Field(

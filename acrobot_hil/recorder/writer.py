@@ -129,6 +129,8 @@ class Recorder:
         fsync: bool = True,
         chunk_size: int = 1 << 20,
         compression: CompressionType = CompressionType.ZSTD,
+        batch: int = _BATCH,
+        yield_s: float = _YIELD_S,
     ) -> None:
         if queue_size < 1:
             raise ValueError("queue_size must be at least 1")
@@ -138,6 +140,8 @@ class Recorder:
         self._queue: deque[tuple[int, float, Mapping[str, Any]]] = deque()
         self._max = queue_size
         self._flush_interval = flush_interval
+        self._batch = max(1, batch)
+        self._yield_s = yield_s
         self._fsync = fsync
         self._local = threading.local()
         self._all_counters: list[_Counters] = []
@@ -246,7 +250,7 @@ class Recorder:
         next_flush = time.monotonic() + self._flush_interval
         try:
             while True:
-                n = self._drain(_BATCH)
+                n = self._drain(self._batch)
                 now = time.monotonic()
                 if now >= next_flush:
                     self._write_stats()
@@ -259,7 +263,7 @@ class Recorder:
                 else:
                     # A real (if short) sleep, not sleep(0): it blocks in the kernel, so a control loop
                     # waiting for the GIL gets it now instead of after the 5 ms switch interval.
-                    time.sleep(_YIELD_S)
+                    time.sleep(self._yield_s)
         except Exception as err:  # disk full, I/O error: keep the loop alive, report at close
             self._error = f"{self.path}: write failed: {err}"
 

@@ -17,9 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_hil.config.models import AcrobotConfig, TipForce
+from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller
 from acrobot_hil.dynamics import AcrobotModel, JointState, rk4_step
+from acrobot_hil.dynamics.disturbance import tip_force_at
 
 UPRIGHT_ANGLE_TOL = math.radians(2.0)
 UPRIGHT_RATE_TOL = 0.1
@@ -37,15 +38,6 @@ def is_upright(s: JointState) -> bool:
         and abs(s.omega_p) <= UPRIGHT_RATE_TOL
         and abs(s.omega_a) <= UPRIGHT_RATE_TOL
     )
-
-
-def tip_force_at(schedule: tuple[TipForce, ...], t: float) -> tuple[float, float]:
-    fx = fy = 0.0
-    for f in schedule:
-        if f.t_start <= t < f.t_end:
-            fx += f.fx
-            fy += f.fy
-    return fx, fy
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from acrobot_hil.analysis.synthetic import lqr_law, simulate_to_log, sine_torque
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
-from acrobot_hil.recorder.reader import read_columns
+from acrobot_hil.recorder.columns import read_columns
 
 CFG = AcrobotConfig()
 MODEL = AcrobotModel.from_params(CFG.plant)

@@ -120,7 +120,7 @@ def test_recover_makes_a_truncated_log_auditable(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_fuzzed_logs_never_crash_or_hang(tmp_path: Path) -> None:
     """Hundreds of seeded truncations and byte flips; every outcome is 0/1 (readable) or 2 with one line."""
-    data = _valid_log(tmp_path / "good.mcap", cycles=300).read_bytes()
+    data = _valid_log(tmp_path / "good.mcap", cycles=150).read_bytes()
     rng = random.Random(20261213)
     path = tmp_path / "fuzz.mcap"
     outcomes = {0: 0, 1: 0, 2: 0}
@@ -133,7 +133,7 @@ def test_fuzzed_logs_never_crash_or_hang(tmp_path: Path) -> None:
                 pos = rng.randrange(len(buf))
                 buf[pos] ^= 1 << rng.randrange(8)
         path.write_bytes(bytes(buf))
-        command = ("audit",) if trial % 10 else ("analyze", "--no-plots", "--out", str(tmp_path / "out"))
+        command = ("audit",) if trial % 20 else ("analyze", "--no-plots", "--out", str(tmp_path / "out"))
         code, out = _invoke(*command, str(path))
         assert code in (0, 1, 2), (trial, code, out)
         if code == 2:

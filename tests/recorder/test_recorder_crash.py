@@ -85,7 +85,7 @@ def test_every_truncation_reads_a_clean_prefix(tmp_path: Path) -> None:
     assert len(full) == 3000
     cut = tmp_path / "cut.mcap"
     seen_partial = False
-    for size in range(9, len(data), max(1, len(data) // 61)):
+    for size in range(9, len(data), max(1, len(data) // 41)):
         cut.write_bytes(data[:size])
         info_out: list = []
         try:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
-from acrobot_hil.recorder.reader import read_columns
+from acrobot_hil.recorder.columns import read_columns
 
 WANT = {topics.STATE: ["theta_p", "omega_a"], topics.COMMAND: ["tau_a"]}
 

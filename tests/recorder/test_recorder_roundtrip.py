@@ -12,7 +12,8 @@ from mcap.reader import make_reader
 
 from acrobot_hil.config import AcrobotConfig, dump_config
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
-from acrobot_hil.recorder.reader import read_columns, read_log, scan
+from acrobot_hil.recorder.columns import read_columns
+from acrobot_hil.recorder.reader import read_log, scan
 
 
 def _sample(topic: str, i: int) -> dict[str, object]:

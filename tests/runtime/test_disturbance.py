@@ -1,10 +1,9 @@
 """The Fig. 4 push (5 N at the tip, upright start) over the bus.
 
-The emulator has no tip-force input yet (asked for in the runtime report), so this test gives
-the real emulator's plant the push by wrapping ``Plant.advance`` with ``cfg.sim.disturbances``
-evaluated at plant time, the way the offline simulator applies them. The controller side is
-unchanged and unaware of the force; the test checks that the on-bus trajectory is the bus
-model's with the same force, bit for bit, and that the push visibly moved the Acrobot.
+The emulator's true plant applies the scenario's tip forces (``emulator.disturbances``, by
+default ``sim.disturbances``) on its own clock, sub-step by sub-step as the offline simulator
+does. The controller side is unaware of the force; the test checks that the on-bus trajectory
+is the bus model's with the same force, bit for bit, and that the push visibly moved the Acrobot.
 """
 
 from __future__ import annotations
@@ -14,7 +13,6 @@ from typing import Any
 
 import numpy as np
 from rt_helpers import paper_config, run
-from test_boot import Capture
 
 from acrobot_hil.canopen.scaling import Scaling
 from acrobot_hil.config import AcrobotConfig
@@ -22,27 +20,8 @@ from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import AcrobotModel, JointState, rk4_step
 from acrobot_hil.sim import tip_force_at
 from acrobot_hil.sim.paper import FIG4_FORCE
-from firmware_sim.emulator import Emulator
-from firmware_sim.motor import Motor
 
 DURATION = 1.0
-
-
-def _push(emu: Emulator) -> None:
-    plant, schedule = emu.plant, emu.cfg.sim.disturbances
-
-    def advance(duration: float, motor: Motor, tau_demand: float) -> None:
-        n = max(1, round(duration / plant.step))
-        dt = duration / n
-        motor.step(tau_demand, duration)
-        s = plant.state
-        for j in range(n):
-            fx, fy = tip_force_at(schedule, plant.t + j * dt)
-            s = rk4_step(plant.model, s, motor.torque, dt, fx, fy)
-        plant.t += duration
-        plant.state = s
-
-    plant.advance = advance  # type: ignore[method-assign]
 
 
 def _reference(cfg: AcrobotConfig, cycles: int) -> np.ndarray:
@@ -74,8 +53,7 @@ def test_fig4_push_over_the_bus(tmp_path: Path) -> None:
     cfg = paper_config(runtime={"duration": DURATION})
     sim: dict[str, Any] = {"initial": {"theta_p": 0.0, "theta_a": 0.0}, "disturbances": [FIG4_FORCE.model_dump()]}
     cfg = cfg.model_validate({**cfg.model_dump(), "sim": {**cfg.sim.model_dump(), **sim}})
-    cap = Capture(_push)
-    out, logs = run(cfg, tmp_path / "run.mcap", emulator_factory=cap)
+    out, logs = run(cfg, tmp_path / "run.mcap")
     assert out.exit_code == 0, out.message
     n = round(DURATION * cfg.bus.cycle_rate)
     truth = np.array([[m[k] for k in ("theta_p", "theta_a", "omega_p", "omega_a")] for _, m in logs["/emulator/truth"]])

@@ -110,15 +110,20 @@ def test_lockstep_balance_log_audit_and_capture(vcan_channel: str, tmp_path: Pat
     procs = Procs(tmp_path)
     try:
         logger = start_capture(procs, vcan_channel, capture)
-        emulator = start_emulator(procs, vcan_channel, cfg)
         logger.wait_for(CAPTURE_READY, STARTUP_TIMEOUT)
-        emulator.wait_for(EMULATOR_READY, STARTUP_TIMEOUT)
+        procs.mark("capture ready")
+        # Emulator and controller start together, as when the rig powers up with the service: the
+        # controller's NMT reset, or else the emulator's own boot-up, gets its boot going.
+        emulator = start_emulator(procs, vcan_channel, cfg)
         controller = procs.start("acrobot-hil-run", controller_argv(vcan_channel, cfg, log, DURATION))
-        rc = controller.wait(RUN_TIMEOUT)
+        rc = controller.wait(STARTUP_TIMEOUT + RUN_TIMEOUT)
+        procs.mark("controller exited")
         assert rc == 0, controller.text()
+        assert EMULATOR_READY in emulator.text()
         _flush_capture(vcan_channel, capture, 60.0 * SLOW)
         assert logger.interrupt(30.0 * SLOW) == 0, logger.text()
         assert emulator.interrupt(30.0 * SLOW) == 0, emulator.text()
+        procs.mark("capture closed")
     finally:
         procs.close()
 
@@ -127,6 +132,7 @@ def test_lockstep_balance_log_audit_and_capture(vcan_channel: str, tmp_path: Pat
     audit = subprocess.run(
         [console_script("acrobot-hil"), "audit", str(log)], capture_output=True, text=True, timeout=300 * SLOW
     )
+    procs.mark("audit done")
     assert audit.returncode == 0, audit.stdout + audit.stderr
 
     bus = [m for m in read_capture(capture) if m.arbitration_id != SENTINEL]
@@ -144,25 +150,30 @@ def test_lockstep_balance_log_audit_and_capture(vcan_channel: str, tmp_path: Pat
     assert max(abs(tp) for tp, _ in tail) < abs(FIG3[0]) / 4
     assert max(abs(ta) for _, ta in tail) < abs(FIG3[1]) / 4
 
-    # The MCAP's raw frames are the bus as captured. Heartbeats run on their own timers before and
-    # after the controller's log is open, so those must be a contiguous run of the capture; every
-    # other COB-ID (NMT, SDO, SYNC, PDOs, EMCY, truth) only flows while the controller is on the bus
-    # and must match the capture exactly, frame for frame, in order.
+    # The MCAP's raw frames are the bus as captured, over the run window: everything up to the
+    # last SYNC of the run. Frames after it (the final TPDOs and truth frames, the NMT stop) may
+    # leave after the controller closed its log. Heartbeats run on their own timers before and
+    # after the log is open, so they must be one contiguous run of the capture; every other COB-ID
+    # (NMT, SDO, SYNC, PDOs, EMCY, truth) must match the capture frame for frame, in order.
     logged = [
         (int(str(f["arbitration_id"])), bytes.fromhex(str(f["data"])))
         for f in _mcap_messages(log, "/can/frames")
         if not f["is_extended"]
     ]
     assert logged, "no /can/frames in the log"
+    last_sync = max(i for i, (cob, _) in enumerate(frames) if cob == SYNC)
+    window = _by_id(frames[: last_sync + 1])
     want, have = _by_id(frames), _by_id(logged)
     assert set(have) <= set(want), f"ids logged but never on the bus: {sorted(set(have) - set(want))}"
     for cob in sorted(want):
+        got = have.get(cob, [])
         if 0x701 <= cob <= 0x77F:
-            assert _is_contiguous_run(have.get(cob, []), want[cob]), f"heartbeat 0x{cob:03X} differs"
-        else:
-            assert have.get(cob, []) == want[cob], (
-                f"0x{cob:03X}: {len(have.get(cob, []))} logged vs {len(want[cob])} captured"
-            )
+            assert _is_contiguous_run(got, want[cob]), f"heartbeat 0x{cob:03X} differs from the capture"
+            continue
+        assert got == want[cob][: len(got)], f"0x{cob:03X}: logged frames differ from the captured ones"
+        assert len(got) >= len(window.get(cob, [])), (
+            f"0x{cob:03X}: {len(got)} logged, {len(window.get(cob, []))} on the bus during the run"
+        )
     assert len(have[SYNC]) == cycles
 
 
@@ -177,9 +188,8 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
     procs = Procs(tmp_path)
     try:
         logger = start_capture(procs, vcan_channel, capture)
-        emulator = start_emulator(procs, vcan_channel, cfg)
         logger.wait_for(CAPTURE_READY, STARTUP_TIMEOUT)
-        emulator.wait_for(EMULATOR_READY, STARTUP_TIMEOUT)
+        emulator = start_emulator(procs, vcan_channel, cfg)
         controller = procs.start("acrobot-hil-run", controller_argv(vcan_channel, cfg, log, 60.0))
         with can.Bus(
             interface="socketcan",
@@ -188,7 +198,7 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
         ) as watch:
             # Mid-run: 100 cycles of torque-carrying operation seen on the bus, then SIGKILL.
             enabled = 0
-            deadline = time.monotonic() + RUN_TIMEOUT
+            deadline = time.monotonic() + STARTUP_TIMEOUT + RUN_TIMEOUT
             while enabled < 100:
                 assert time.monotonic() < deadline, "the drive never reached 100 enabled cycles"
                 assert controller.proc.poll() is None, controller.text()
@@ -197,6 +207,7 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
                     enabled += _statusword_state(struct.unpack_from("<H", msg.data)[0]) == "operation_enabled"
             os.kill(controller.proc.pid, signal.SIGKILL)
             killed_at = time.monotonic()
+            procs.mark("controller SIGKILLed")
             assert controller.wait(30.0) == -signal.SIGKILL
             emcy = None
             while emcy is None and time.monotonic() < killed_at + heartbeat_ms / 1000 + 30.0 * SLOW:
@@ -232,6 +243,77 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
     after = [struct.unpack("<fL", d)[0] for cob, d in frames[at:] if cob == TRUTH_TAU]
     assert any(abs(t) > 0.0 for t in before), "torque never flowed before the kill"
     assert after and all(t == 0.0 for t in after)
+
+
+def _sync_and_read(bus: can.BusABC, timeout: float) -> tuple[int, int, list[can.Message]]:
+    """Be the SYNC master for one cycle: (statusword, torque per-mille) of the drive's TPDO1, and any EMCY."""
+    bus.send(can.Message(arbitration_id=SYNC, is_extended_id=False, data=b""))
+    emcys: list[can.Message] = []
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        msg = bus.recv(timeout=1.0)
+        if msg is None:
+            continue
+        if msg.arbitration_id == EMCY_DRIVE:
+            emcys.append(msg)
+        elif msg.arbitration_id == TPDO1_DRIVE:
+            statusword, _position, torque = struct.unpack("<Hih", bytes(msg.data))
+            return statusword, torque, emcys
+    raise AssertionError("the drive sent no TPDO1 after a SYNC")
+
+
+def test_sigkill_then_rpdo_watchdog_cuts_torque_within_its_cycles(vcan_channel: str, tmp_path: Path) -> None:
+    # RPDO watchdog (0x1400:05 from bus.rpdo_timeout_cycles) with 0x6007 = 2 (disable voltage): after
+    # the kill this test keeps the SYNCs coming, as a surviving SYNC master would, and counts cycles.
+    rpdo_cycles = 4
+    overrides = relaxed_timing(heartbeat_ms=60_000, sync_loss_s=60.0, rpdo_cycles=rpdo_cycles)
+    overrides["emulator"]["abort_connection_option"] = 2
+    cfg = write_config(tmp_path / "vcan.yaml", overrides)
+    procs = Procs(tmp_path)
+    try:
+        logger = start_capture(procs, vcan_channel, tmp_path / "capture.log")
+        logger.wait_for(CAPTURE_READY, STARTUP_TIMEOUT)
+        start_emulator(procs, vcan_channel, cfg)
+        controller = procs.start("acrobot-hil-run", controller_argv(vcan_channel, cfg, tmp_path / "run.mcap", 60.0))
+        with can.Bus(
+            interface="socketcan",
+            channel=vcan_channel,
+            can_filters=[{"can_id": TPDO1_DRIVE, "can_mask": 0x7FF}, {"can_id": EMCY_DRIVE, "can_mask": 0x7FF}],
+        ) as bus:
+            enabled, torque_seen = 0, False
+            deadline = time.monotonic() + STARTUP_TIMEOUT + RUN_TIMEOUT
+            while enabled < 100 or not torque_seen:
+                assert time.monotonic() < deadline, "the drive never carried torque for 100 cycles"
+                assert controller.proc.poll() is None, controller.text()
+                msg = bus.recv(timeout=1.0)
+                if msg is not None and msg.arbitration_id == TPDO1_DRIVE:
+                    sw, _pos, torque = struct.unpack("<Hih", bytes(msg.data))
+                    enabled += _statusword_state(sw) == "operation_enabled"
+                    torque_seen |= enabled >= 100 and torque != 0
+            os.kill(controller.proc.pid, signal.SIGKILL)
+            assert controller.wait(30.0) == -signal.SIGKILL
+            procs.mark("controller SIGKILLed")
+            time.sleep(0.5)  # frames the controller had queued are on the bus by now
+            while bus.recv(timeout=0.2) is not None:
+                pass
+            emcy_at = zero_at = None
+            history = []
+            for n in range(1, rpdo_cycles + 6):
+                sw, torque, emcys = _sync_and_read(bus, 30.0 * SLOW)
+                history.append((n, _statusword_state(sw), torque))
+                if emcy_at is None and any(struct.unpack_from("<H", m.data)[0] == 0x8250 for m in emcys):
+                    emcy_at = n
+                if zero_at is None and torque == 0:
+                    zero_at = n
+            # The drive holds the dead controller's last torque until its watchdog trips...
+            assert history[0][2] != 0, history
+            # ...after the configured cycles (a kill between a SYNC and its RPDO costs one more).
+            assert emcy_at is not None and emcy_at <= rpdo_cycles + 1, history
+            assert zero_at is not None and zero_at <= emcy_at + 1, history
+            assert all(t == 0 for n, _, t in history if n >= zero_at), history
+            assert history[-1][1] == "switch_on_disabled", history
+    finally:
+        procs.close()
 
 
 def test_boot_against_a_missing_node_fails_with_one_line(vcan_channel: str, tmp_path: Path) -> None:

@@ -110,6 +110,12 @@ class Child:
 class Procs:
     workdir: Path
     children: list[Child] = field(default_factory=list)
+    t0: float = field(default_factory=time.monotonic)
+
+    def mark(self, what: str) -> None:
+        """Append to timeline.txt in the work dir (copied out of the CI VM with the other files)."""
+        with (self.workdir / "timeline.txt").open("a") as fh:
+            fh.write(f"{time.monotonic() - self.t0:8.1f} s  {what}\n")
 
     def start(self, name: str, argv: Sequence[str]) -> Child:
         out = self.workdir / f"{name}.out"
@@ -120,6 +126,7 @@ class Procs:
             )
         child = Child(name, proc, out)
         self.children.append(child)
+        self.mark(f"started {name}")
         return child
 
     def close(self) -> None:
