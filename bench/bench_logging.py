@@ -1,16 +1,19 @@
 """Benchmark: does logging disturb a 1 kHz control loop?
 
 A 1 kHz absolute-deadline loop (sleep to t0 + k·T, then a little control-like
-work) is run alternately without and with the recorder, several times in the
-same process. With logging on, every cycle logs what a real run logs: state,
-command, CoM, loop timing, drive status and four CAN frames (9 records per
-cycle). The wake-up jitter (actual wake-up − deadline) of every cycle is
-recorded; the script reports per-mode medians over the repeats of p50/p99/max
-side by side, the ratio of the p99s, and the recorder's drop count.
+work) is run alternately without the recorder and with each recorder backend
+(writer thread, writer process), several times in the same process. With
+logging on, every cycle logs what a real run logs: state, command, CoM, loop
+timing, drive status and four CAN frames (9 records per cycle). The wake-up
+jitter (actual wake-up − deadline) of every cycle is recorded; the script
+reports per-mode medians over the repeats of p50/p99/max side by side, the
+ratio of each backend's p99 to the p99 without logging, the drop count, the
+loop thread's CPU time per record, the open() time and the load average at
+start and end (the machine may be shared).
 
 Target: p99 with logging at most 10 % above p99 without.
 
-    .venv/bin/python bench/bench_logging.py [--seconds 5] [--repeats 4]
+    .venv/bin/python bench/bench_logging.py [--seconds 5] [--repeats 4] [--backends thread,process]
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import tempfile
 import time
@@ -100,34 +104,72 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="length of each run (s)")
     ap.add_argument("--repeats", type=int, default=4, help="runs per mode, interleaved")
-    ap.add_argument("--batch", type=int, default=16, help="records the writer encodes per GIL hold")
-    ap.add_argument("--yield-us", type=float, default=200.0, help="writer pause between batches (us)")
+    ap.add_argument("--backends", default="thread,process", help="comma-separated recorder backends to compare")
+    ap.add_argument("--batch", type=int, default=16, help="thread backend: records encoded per GIL hold")
+    ap.add_argument("--yield-us", type=float, default=200.0, help="thread backend: pause between batches (us)")
     args = ap.parse_args()
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     model = AcrobotModel.from_params(AcrobotConfig().plant)
-    runs: dict[str, list[dict[str, float]]] = {"off": [], "on": []}
-    dropped = 0
+    modes = ["off", *backends]
+    runs: dict[str, list[dict[str, float]]] = {mode: [] for mode in modes}
+    dropped = {b: 0 for b in backends}
+    cpu_us: dict[str, list[float]] = {b: [] for b in backends}
+    open_s: dict[str, list[float]] = {b: [] for b in backends}
+    load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeats):
-            runs["off"].append(_stats(_loop(args.seconds, None, model)))
-            path = Path(tmp) / f"run{r}.mcap"
-            meta = RunMetadata.collect(command="bench")
-            opts = {"batch": args.batch, "yield_s": args.yield_us * 1e-6}
-            with Recorder.open(path, meta, AcrobotConfig(), **opts) as rec:
-                runs["on"].append(_stats(_loop(args.seconds, rec, model)))
-            dropped += rec.stats.dropped
-            print(
-                f"repeat {r + 1}: off p99 {runs['off'][-1]['p99_us']:.0f} us, on p99 {runs['on'][-1]['p99_us']:.0f} us",
-                flush=True,
-            )
-    med = {mode: {k: statistics.median(s[k] for s in runs[mode]) for k in runs[mode][0]} for mode in runs}
-    print(f"{'':8}{'p50 (us)':>10}{'p99 (us)':>10}{'max (us)':>10}")
-    for mode in ("off", "on"):
+            line = [f"repeat {r + 1}:"]
+            for mode in modes:
+                if mode == "off":
+                    runs["off"].append(_stats(_loop(args.seconds, None, model)))
+                else:
+                    path = Path(tmp) / f"run{r}-{mode}.mcap"
+                    meta = RunMetadata.collect(command="bench")
+                    opts = {"batch": args.batch, "yield_s": args.yield_us * 1e-6}
+                    t_open = time.perf_counter()
+                    rec = Recorder.open(path, meta, AcrobotConfig(), backend=mode, **opts)
+                    open_s[mode].append(time.perf_counter() - t_open)
+                    with rec:
+                        c0 = time.thread_time()
+                        runs[mode].append(_stats(_loop(args.seconds, rec, model)))
+                        cpu = time.thread_time() - c0
+                    stats = rec.stats
+                    dropped[mode] += stats.dropped
+                    # Producer CPU per record: the loop thread's CPU with logging minus the bare loop's, roughly.
+                    cpu_us[mode].append(cpu / max(1, stats.queued + stats.dropped) * 1e6)
+                line.append(f"{mode} p99 {runs[mode][-1]['p99_us']:.0f} us")
+            print(" ".join(line), flush=True)
+    load_end = os.getloadavg()
+    med = {mode: {k: statistics.median(s[k] for s in runs[mode]) for k in runs[mode][0]} for mode in modes}
+    print(f"{'':14}{'p50 (us)':>10}{'p99 (us)':>10}{'max (us)':>10}{'p99/off':>9}")
+    for mode in modes:
         m = med[mode]
-        print(f"{'log ' + mode:8}{m['p50_us']:10.0f}{m['p99_us']:10.0f}{m['max_us']:10.0f}")
-    ratio = med["on"]["p99_us"] / med["off"]["p99_us"]
+        ratio = m["p99_us"] / med["off"]["p99_us"]
+        name = "log off" if mode == "off" else f"log {mode}"
+        print(f"{name:14}{m['p50_us']:10.0f}{m['p99_us']:10.0f}{m['max_us']:10.0f}{ratio:9.2f}")
+    # Each repeat's backend run sits right next to its "off" run, so the two share the machine's load at
+    # that moment: the median of these per-repeat ratios is less at the mercy of other tenants.
+    paired = {
+        b: statistics.median(on["p99_us"] / off["p99_us"] for on, off in zip(runs[b], runs["off"], strict=True))
+        for b in backends
+    }
+    for b in backends:
+        print(f"median over repeats of p99({b}) / p99(off) in the same repeat: {paired[b]:.2f}")
+    print(f"load average (1/5/15 min): start {load_start}, end {load_end}")
     print(
         json.dumps(
-            {"median": med, "p99_ratio_on_off": ratio, "target_ratio": 1.10, "dropped": dropped, "records_per_cycle": 9}
+            {
+                "median": med,
+                "p99_ratio_vs_off": {b: med[b]["p99_us"] / med["off"]["p99_us"] for b in backends},
+                "p99_ratio_paired_median": paired,
+                "target_ratio": 1.10,
+                "dropped": dropped,
+                "loop_thread_cpu_us_per_record": {b: statistics.median(v) for b, v in cpu_us.items()},
+                "open_s": {b: statistics.median(v) for b, v in open_s.items()},
+                "records_per_cycle": 9,
+                "loadavg_start": load_start,
+                "loadavg_end": load_end,
+            }
         )
     )
 

@@ -92,8 +92,17 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+PAIRS = (("ours", "baseline"), ("on", "off"), ("batch", "baseline"))
+SKIP = {"rows", "stdout", "python", "machine", "runs", "cycles"}
+
+
 def rows_of(result: Any, prefix: str = "", depth: int = 0) -> list[tuple[str, str, str, str]]:
-    """(metric, value, baseline, ratio) rows: a script's own ``rows`` if it has them, else its numeric leaves."""
+    """(metric, value, baseline, ratio) rows.
+
+    A script's own ``rows`` are used as they are; a dict holding a measured/baseline pair
+    (``ours``/``baseline``, ``on``/``off``) becomes one row per shared leaf, side by side;
+    anything else numeric becomes a row of its own.
+    """
     if isinstance(result, dict) and isinstance(result.get("rows"), list):
         out = []
         for r in result["rows"]:
@@ -102,13 +111,24 @@ def rows_of(result: Any, prefix: str = "", depth: int = 0) -> list[tuple[str, st
             out.append((str(r["metric"]), f"{_fmt(r['value'])}{unit}", base, _fmt(r.get("ratio", ""))))
         return out
     out = []
-    if isinstance(result, dict) and depth < 3:
+    if isinstance(result, dict) and depth < 5:
+        for ours, base in PAIRS:
+            a, b = result.get(ours), result.get(base)
+            if isinstance(a, dict) and isinstance(b, dict):
+                for k, v in a.items():
+                    w = b.get(k)
+                    if k in SKIP or not isinstance(v, int | float) or not isinstance(w, int | float):
+                        continue
+                    ratio = _fmt(v / w) if w else ""
+                    out.append((f"{prefix}{k}", _fmt(v), f"{base}: {_fmt(w)}", ratio))
+                rest = {k: v for k, v in result.items() if k not in (ours, base)}
+                return out + rows_of(rest, prefix, depth + 1)
         for k, v in result.items():
-            if k in {"rows", "stdout", "python", "machine", "runs"}:
+            if k in SKIP:
                 continue
-            out += rows_of(v, f"{prefix}{k}." if prefix or depth else f"{k}.", depth + 1)
+            out += rows_of(v, f"{prefix}{k} ", depth + 1)
     elif isinstance(result, int | float) and not isinstance(result, bool):
-        out.append((prefix.rstrip("."), _fmt(result), "", ""))
+        out.append((prefix.strip(), _fmt(result), "", ""))
     return out
 
 
@@ -137,7 +157,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--extra", action="append", default=[], help="NAME='ARGS' passed to one benchmark")
     ap.add_argument("--timeout", type=float, default=1800.0, help="per benchmark (s)")
     ap.add_argument("--out", type=Path, default=HERE)
+    ap.add_argument("--render", action="store_true", help="only re-render results.md from results.json")
     args = ap.parse_args(argv)
+    if args.render:
+        md = markdown(json.loads((args.out / "results.json").read_text()))
+        (args.out / "results.md").write_text(md)
+        print(md)
+        return 0
     extra: dict[str, list[str]] = {}
     for item in args.extra:
         name, _, rest = item.partition("=")

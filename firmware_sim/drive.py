@@ -7,7 +7,10 @@ Cycle semantics (one SYNC = one cycle, see ``firmware_sim.emulator``):
   4. ``sync_end``: quick-stop / fault-reaction ramps advance one cycle, the torque demand for the
      next cycle is computed, and the inputs are sampled for the TPDOs sent right after.
 So a command received between SYNC k and k+1 takes effect at SYNC k+1; TPDOs sent at SYNC k carry
-the state at SYNC k and the torque applied during the cycle that ended there.
+the state at SYNC k and the torque applied during the cycle that ended there. Every change of
+``demand`` and every ``Motor.cut`` first calls ``before_torque_change``/``Motor.before_cut``: in
+wall-clock mode the emulator then pins the plant's precomputed ticks at that moment (the change
+acts from the next tick), which is what lets it integrate ahead between SYNCs.
 
 Torque flows only in Operation enabled with mode CST (10). Quick stop and the fault reaction ramp
 the demand linearly to zero over ``stop_ramp_cycles`` cycles; disable voltage, shutdown and
@@ -25,6 +28,7 @@ by wall-clock watchdogs in lockstep mode cut torque at once, since no further cy
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 from acrobot_hil.canopen.cia402 import (
@@ -76,7 +80,9 @@ class Cia402Drive(Node):
         self.scaling = Scaling.from_bus(bus)
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.transitions: list[tuple[State, State, tuple[int, ...]]] = []
-        self.demand = 0.0  # torque demand (N·m) held over the next cycle
+        # Called before the torque demand changes (wall mode: the plant is brought up to now first).
+        self.before_torque_change: Callable[[], None] | None = None
+        self._demand = 0.0  # torque demand (N·m) held over the next cycle
         self.measured_torque = 0.0  # torque that acted over the last cycle (set by the emulator at SYNC)
         self.limit_active = False
         self.error_code = 0
@@ -102,6 +108,17 @@ class Cia402Drive(Node):
         h[Obj.CONTROLWORD] = self._controlword_hook
         h[Obj.MODES_OF_OPERATION] = self._mode_hook
         h[Obj.RPDO_COMM] = self._rpdo1_comm_hook
+
+    @property
+    def demand(self) -> float:
+        """Torque demand (N·m) held over the next cycle."""
+        return self._demand
+
+    @demand.setter
+    def demand(self, value: float) -> None:
+        if value != self._demand and self.before_torque_change is not None:
+            self.before_torque_change()
+        self._demand = value
 
     # ---- deployment values (what a commissioned drive has stored) ----------------------------------------
     def apply_deployment(self) -> None:

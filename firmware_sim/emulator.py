@@ -7,11 +7,36 @@ cycle period) per SYNC received, with RK4 sub-steps of ``emulator.step``, and *t
 nodes sample it. Nothing depends on the machine's speed, so a lockstep run is a deterministic
 function of the frames received.
 
-``wall``: the plant follows the wall clock; before any frame is processed and on every poll
-the plant is integrated up to "now" with the torque demand in force.
+``wall``: the plant follows the wall clock on a fixed grid of ticks, one per RK4 sub-step h
+(``emulator.step``): tick n is at wall time w0 + n·h and plant time n·h, w0 = the release
+(below). Exact semantics:
+
+* The torque input (drive demand, motor current) changes only at a SYNC or at an asynchronous
+  event (SDO/NMT/asynchronous-RPDO controlword, watchdog, fault, wall-clock stop ramp, reset).
+  One that happens at wall time w acts from tick j+1 on, j = floor((w - w0)/h): the step in
+  progress at w finishes with the old input, as a drive takes a new set-point at its next
+  current-loop tick. The motor's first-order lag is stepped per tick, from the latched demand.
+* A SYNC arriving at w samples tick j: the state at plant time j·h, with w - h < w0 + j·h <= w,
+  i.e. the state at the SYNC's arrival time to within one sub-step, older by less than h (a
+  drive latching its inner loop's latest sample). ``TruthSample.t`` is j·h; its ``tau_applied``
+  is the torque over the step that ended at tick j.
+* Ticks are therefore fixed as soon as the last input change is known, and the emulator
+  computes them *ahead*, in idle time (``idle``: slices of ~50 µs between frames, so a frame
+  waits at most one slice): after SYNC k up to the nominal next SYNC (arrival + 0x1006 period)
+  plus a lead, and always up to now + lead (lead = max(h, period/10)), so a late SYNC finds its
+  ticks ready too. A SYNC then only picks tick j; the ticks after j+1, computed with the old
+  input, are dropped. If tick j+1 is not computed yet (a SYNC later than the lead, no idle time)
+  the SYNC handler integrates the missing ticks itself (``counters.sync_substeps`` counts them).
+  Either way the numbers are the same: results depend only on the arrival times of frames,
+  not on how much idle work ran or how it was sliced.
+* ``poll``/``idle`` move ``plant.state``/``plant.t`` to the last computed tick at or before
+  now (``poll`` never integrates), so timed faults fire at the first poll at or after their
+  plant time, as before, and an SDO (encoder preset) sees the state within one tick of now.
+  ``plant.diverged`` is set when the first non-finite tick is computed, possibly ahead of now.
 
 Per SYNC k (both modes):
-  1. plant advanced to SYNC k with the demand set at SYNC k-1 (lockstep: one period exactly);
+  1. plant advanced to SYNC k with the demand set at SYNC k-1 (lockstep: one period exactly;
+     wall: to tick j of its arrival, see above);
   2. timed faults due at the new plant time fire;
   3. drive: RPDO deadline check, apply RPDOs received since SYNC k-1, ramps, new demand, sample;
   4. encoder: sample;
@@ -56,6 +81,7 @@ from firmware_sim.faults import FaultInjector
 from firmware_sim.motor import Motor
 from firmware_sim.node import Node
 from firmware_sim.plant import Plant
+from firmware_sim.ticks import TickIntegrator
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,6 +106,7 @@ class EmulatorCounters:
     foreign: int = 0  # normal traffic of other nodes (their heartbeats, SDOs, PDOs): ignored
     tx_errors: int = 0
     internal_errors: int = 0
+    sync_substeps: int = 0  # wall mode: RK4 sub-steps integrated inside SYNC handlers (not ahead of time)
 
 
 class Emulator:
@@ -120,7 +147,12 @@ class Emulator:
         self._node_ids = {bus.drive_node_id, bus.encoder_node_id}
         self.truth: TruthSample | None = None
         self.released = not emu.hold_until_enabled
-        self._wall_ref: float | None = None
+        self._ticks = TickIntegrator(self.plant, self.motor)
+        self._now: float | None = None  # wall time of the frame or poll being handled
+        self._next_sync_wall: float | None = None
+        self._in_fallback = False
+        self.drive.before_torque_change = self._before_torque_change
+        self.motor.before_cut = self._before_torque_change
         self._delayed: list[tuple[float, int, can.Message]] = []
         self._seq = itertools.count()
         self._thread: threading.Thread | None = None
@@ -152,8 +184,8 @@ class Emulator:
         now = self.clock()
         for node in self.nodes:
             node.boot(now)
-        if self.released and not self.lockstep:
-            self._wall_ref = now
+        if self.released and not self.lockstep and not self._ticks.started:
+            self._ticks.start(now)
         self.booted = True
 
     def start(self) -> None:
@@ -182,7 +214,7 @@ class Emulator:
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                self.step(0.0005)
+                self.step(self._wait_budget(0.0005))
             except TransportError as err:
                 self.last_error = str(err)
                 self.counters.tx_errors += 1
@@ -192,34 +224,88 @@ class Emulator:
                 time.sleep(0.01)
 
     def step(self, timeout: float) -> bool:
-        """Receive at most one frame (waiting up to ``timeout`` s), process it, then poll. True if a frame came."""
+        """Receive at most one frame (waiting up to ``timeout`` s), process it, poll, then one slice of
+        idle work. True if a frame came."""
         msg = self.transport.recv(timeout)
         if msg is not None:
             self.process_frame(msg)
         self.poll()
+        self.idle()
         return msg is not None
 
     # ---- time --------------------------------------------------------------------------------------------
-    def _catch_up(self, now: float) -> None:
-        if self.lockstep or not self.released:
+    @property
+    def _wall_ticks(self) -> bool:
+        """Wall mode with the plant running: the tick grid is in use."""
+        return not self.lockstep and self.released and self._ticks.started
+
+    def _period(self) -> float:
+        return (self.drive.store.get_int(Obj.COMM_CYCLE_PERIOD) or self.cfg.bus.cycle_period_us) * 1e-6
+
+    def _lead(self) -> float:
+        return max(self.plant.step, 0.1 * self._period())
+
+    def _target_tick(self, now: float) -> int:
+        """The frontier idle work aims at: a SYNC up to the horizon finds its ticks j and j+1 ready."""
+        horizon = now + self._lead()
+        if self._next_sync_wall is not None:
+            horizon = max(horizon, self._next_sync_wall + self._lead())
+        return self._ticks.tick_at(horizon) + 1
+
+    def idle(self, budget_s: float = 5e-5) -> int:
+        """Idle work: compute plant ticks ahead (wall mode), for about ``budget_s`` of CPU at most
+        (at least one tick when any is due). Returns the ticks computed: 0 = nothing left to do now."""
+        if not self._wall_ticks:
+            return 0
+        now = self.clock()
+        self._now = now
+        try:
+            done = self._ticks.extend(self.drive.demand, self._target_tick(now) - self._ticks.frontier, budget_s)
+            if done:
+                self._settle(now)
+            return done
+        except Exception as err:
+            self._internal_error(err)
+            return 0
+        finally:
+            self._now = None
+
+    def _wait_budget(self, cap: float) -> float:
+        """How long the thread may block in ``recv`` before idle work is due (0 when it is due now)."""
+        if not self._wall_ticks:
+            return cap
+        now = self.clock()
+        if self._target_tick(now) > self._ticks.frontier:
+            return 0.0
+        due = self._ticks.wall_of(self._ticks.frontier) - self._lead()
+        return max(0.0, min(cap, due - now))
+
+    def _before_torque_change(self) -> None:
+        # The change acts from the next tick on: ticks computed ahead with the old input past it go.
+        if not self._wall_ticks or self._in_fallback:
             return
-        if self._wall_ref is None:
-            self._wall_ref = now
-        dt = now - self._wall_ref
-        if dt > 0.0:
-            self.plant.advance(dt, self.motor, self.drive.demand)
-            self._wall_ref = now
+        now = self._now if self._now is not None else self.clock()
+        self._ticks.latch(now, self.drive.demand)
+
+    def _settle(self, now: float) -> None:
+        if not self.lockstep and self.released:
+            if not self._ticks.started:
+                self._ticks.start(now)
+            self._ticks.settle(now)
             self._fire_events()
 
     def poll(self) -> None:
-        """Time-driven work: plant catch-up (wall), heartbeats, watchdogs, SDO timeouts, delayed frames."""
+        """Time-driven work: plant head to now (wall), heartbeats, watchdogs, SDO timeouts, delayed frames."""
         now = self.clock()
+        self._now = now
         try:
-            self._catch_up(now)
+            self._settle(now)
             for node in self.nodes:
                 node.poll(now)
         except Exception as err:
             self._internal_error(err)
+        finally:
+            self._now = None
         while self._delayed and self._delayed[0][0] <= now:
             self._transmit(heapq.heappop(self._delayed)[2])
 
@@ -240,19 +326,27 @@ class Emulator:
         try:
             self.drive.fault(EmcyCode.SOFTWARE, ErrorRegister.MANUFACTURER, immediate=True)
         except Exception:
-            self.drive.demand = 0.0
-            self.motor.cut()
+            self._in_fallback = True  # the plant bookkeeping may be what failed: torque off regardless
+            try:
+                self.drive.demand = 0.0
+                self.motor.cut()
+            finally:
+                self._in_fallback = False
 
     # ---- frames ------------------------------------------------------------------------------------------
     def process_frame(self, msg: can.Message) -> None:
         """Handle one received frame: every bad frame is counted, none raises."""
         now = self.clock()
+        self._now = now
         self.counters.frames_rx += 1
         try:
-            self._catch_up(now)
+            if msg.arbitration_id != cob.SYNC_COB_ID or msg.is_extended_id:
+                self._settle(now)  # a SYNC latches its own tick
             self._dispatch(msg, now)
         except Exception as err:
             self._internal_error(err)
+        finally:
+            self._now = None
 
     def _dispatch(self, msg: can.Message, now: float) -> None:
         if msg.is_error_frame or msg.is_remote_frame:
@@ -303,8 +397,14 @@ class Emulator:
         if self.lockstep and self.released:
             period_us = self.drive.store.get_int(Obj.COMM_CYCLE_PERIOD) or self.cfg.bus.cycle_period_us
             self.plant.advance(period_us * 1e-6, self.motor, self.drive.demand)
-        # The torque that acted over the cycle just ended (before this SYNC's commands change it).
-        tau_applied = self.motor.torque
+        if not self.lockstep and self.released:
+            if not self._ticks.started:
+                self._ticks.start(now)
+            self.counters.sync_substeps += self._ticks.latch(now, self.drive.demand)
+            # The torque that acted over the cycle just ended (before this SYNC's commands change it).
+            tau_applied = self.motor.kt_joint * self._ticks.head.current
+        else:
+            tau_applied = self.motor.torque
         self.drive.measured_torque = tau_applied
         if self.released:
             self._fire_events()
@@ -312,7 +412,10 @@ class Emulator:
         self.encoder.on_sync(counter, now)
         if not self.released and self.drive.state is State.OPERATION_ENABLED:
             self.released = True
-            self._wall_ref = now
+            if not self.lockstep:
+                self._ticks.start(now)
+        if not self.lockstep:
+            self._next_sync_wall = now + self._period()
         self._publish_truth(tau_applied)
 
     def _publish_truth(self, tau_applied: float) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from acrobot_hil.config.emulator import MotorModel
 
@@ -16,6 +17,7 @@ class Motor:
         self.time_constant = cfg.torque_time_constant
         self.current = 0.0
         self.limited = False  # the last demand hit the current limit
+        self.before_cut: Callable[[], None] | None = None  # wall mode: the plant is brought up to now first
 
     @property
     def ideal(self) -> bool:
@@ -45,4 +47,6 @@ class Motor:
 
     def cut(self) -> None:
         """Power stage off: no current at once."""
+        if self.before_cut is not None:
+            self.before_cut()
         self.current = 0.0

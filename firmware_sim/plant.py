@@ -20,6 +20,7 @@ class Plant:
         self.step = step
         self.t = 0.0  # plant time (s)
         self.diverged = False
+        self.substeps = 0  # RK4 sub-steps integrated so far (wall mode: where they run is what matters)
 
     def advance(self, duration: float, motor: Motor, tau_demand: float) -> None:
         """Integrate ``duration`` seconds with the drive's torque demand held (RK4 sub-steps ≤ ``step``).
@@ -34,6 +35,7 @@ class Plant:
         elif motor.ideal:
             motor.step(tau_demand, duration)
             new = advance(self.model, self.state, motor.torque, duration, self.step)
+            self.substeps += max(1, round(duration / self.step))
         else:
             n = max(1, round(duration / self.step))
             dt = duration / n
@@ -41,6 +43,7 @@ class Plant:
             for _ in range(n):
                 motor.step(tau_demand, dt)
                 new = rk4_step(self.model, new, motor.torque, dt)
+            self.substeps += n
         self.t += duration
         if all(math.isfinite(v) for v in new):
             self.state = new
@@ -59,4 +62,5 @@ class Plant:
                 motor.step(tau_demand, dt)
             fx, fy = tip_force_at(self.disturbances, self.t + j * dt)
             new = rk4_step(self.model, new, motor.torque, dt, fx, fy)
+        self.substeps += n
         return new

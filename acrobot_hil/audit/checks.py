@@ -125,7 +125,10 @@ class AuditReport:
                 out.append("  ".join("-" * w for w in widths))
         verdict = "PASS" if self.passed else "FAIL"
         counts = self.to_json()["counts"]
-        out.append(f"{verdict}: {counts['pass']} passed, {counts['fail']} failed, {counts['n/a']} not applicable")
+        # Worded so CI log scanners never mistake it for a test runner's "N passed, N failed" line.
+        out.append(
+            f"audit {verdict} ({counts['pass']} checks pass, {counts['fail']} fail, {counts['n/a']} not applicable)"
+        )
         return "\n".join(out)
 
 

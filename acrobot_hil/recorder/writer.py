@@ -1,6 +1,12 @@
-"""Non-blocking MCAP recorder.
+"""Non-blocking MCAP recorder: the public ``Recorder`` and its writer-thread backend.
 
-Threading and drop policy: ``log()`` runs on the caller's (real-time) thread and
+Two backends, chosen with ``Recorder.open(..., backend=...)`` (default
+``DEFAULT_BACKEND``): "process" (``procwriter``: encoding, compression and file
+I/O in a separate process fed through a shared-memory ring, so none of it takes
+the control loop's GIL) and "thread" (below). Same API, file format, drop
+policy, flush policy and errors.
+
+Thread backend, threading and drop policy: ``log()`` runs on the caller's (real-time) thread and
 does only a dict lookup, a length check and a ``deque.append`` — no lock, no
 I/O, no encoding. A single writer thread drains the deque, encodes JSON and
 feeds ``mcap.writer.Writer``. When the deque holds ``queue_size`` records the
@@ -20,33 +26,25 @@ encoding work.
 
 from __future__ import annotations
 
-import json
-import math
 import os
 import threading
 import time
-import zlib
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, Literal
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from acrobot_hil.config.loader import dump_config
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.recorder import topics
-from acrobot_hil.recorder.metadata import (
-    CONFIG_ATTACHMENT_NAME,
-    CONFIG_METADATA_NAME,
-    RECORDER_METADATA_NAME,
-    RUN_METADATA_NAME,
-    RunMetadata,
-)
+from acrobot_hil.recorder.mcapfile import PROFILE, add_recorder_metadata, encode, start_mcap
+from acrobot_hil.recorder.metadata import RunMetadata
 
-PROFILE = ""  # no ROS profile: plain json + jsonschema
+__all__ = ["PROFILE", "Recorder", "RecorderError", "RecorderStats", "ThreadRecorder", "encode"]
 _BATCH = 16  # records encoded per GIL hold in the writer thread (~0.2 ms)
 _YIELD_S = 2e-4  # pause between batches: caps the writer at ~30 k records/s, a 1 kHz run logs ~10 k/s
 
@@ -84,40 +82,67 @@ class _Counters:
         self.dropped_by_topic: dict[str, int] = {}
 
 
-def _json_default(obj: Any) -> Any:
-    # numpy scalars and arrays, without importing numpy here.
-    item = getattr(obj, "item", None)
-    if callable(item):
-        tolist = getattr(obj, "tolist", None)
-        return tolist() if callable(tolist) and getattr(obj, "ndim", False) else item()
-    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
-
-
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
-# One encoder for the process: json.dumps() with options builds a new one per call.
-_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default)
-_LAX_ENCODER = json.JSONEncoder(default=_json_default)
-
-
-def encode(msg: Mapping[str, Any]) -> bytes:
-    """Compact JSON; non-finite floats become null (JSON has no NaN)."""
-    try:
-        return _ENCODER.encode(msg).encode()
-    except ValueError:
-        return _ENCODER.encode(_finite(json.loads(_LAX_ENCODER.encode(msg)))).encode()
+Backend = Literal["thread", "process"]
+DEFAULT_BACKEND: Backend = "process"  # bench/bench_logging.py: less loop jitter than the thread
 
 
 class Recorder:
-    """Use ``Recorder.open(...)`` as a context manager; see the module docstring."""
+    """Use ``Recorder.open(...)`` as a context manager; see the module docstring.
+
+    ``open(..., backend="thread")`` gives the writer-thread recorder below;
+    ``backend="process"`` the one in ``procwriter`` that encodes and writes in a
+    separate process. Both have the same methods and guarantees.
+    """
+
+    path: Path
+    metadata: RunMetadata
+
+    @classmethod
+    def open(
+        cls,
+        path: Path,
+        metadata: RunMetadata,
+        config: AcrobotConfig | None = None,
+        queue_size: int = 65536,
+        backend: Backend | None = None,
+        **options: Any,
+    ) -> Recorder:
+        kind = backend or DEFAULT_BACKEND
+        if kind == "thread":
+            return ThreadRecorder(Path(path), metadata, config, queue_size, **options)
+        if kind == "process":
+            from acrobot_hil.recorder.procwriter import ProcessRecorder
+
+            return ProcessRecorder(Path(path), metadata, config, queue_size, **options)
+        raise ValueError(f"unknown recorder backend {backend!r}; known: thread, process")
+
+    def log(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
+        raise NotImplementedError
+
+    @property
+    def pending(self) -> int:
+        raise NotImplementedError
+
+    @property
+    def stats(self) -> RecorderStats:
+        raise NotImplementedError
+
+    def close(self, timeout: float = 30.0) -> RecorderStats:
+        raise NotImplementedError
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        stats = self.close()
+        if stats.error is not None and exc_type is None:
+            raise RecorderError(stats.error)
+
+
+class ThreadRecorder(Recorder):
+    """The writer-thread backend (see the module docstring)."""
 
     def __init__(
         self,
@@ -158,41 +183,13 @@ class Recorder:
             self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed by close()
         except OSError as err:
             raise RecorderError(f"{self.path}: cannot open for writing: {err.strerror or err}") from None
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=compression)
-        self._writer.start(profile=PROFILE, library="acrobot-hil recorder")
-        self._channel_of: dict[str, int] = {}
-        self._topic_of: dict[int, str] = {}
-        for spec in topics.SPECS.values():
-            schema_id = self._writer.register_schema(spec.schema_name, "jsonschema", spec.schema_bytes())
-            cid = self._writer.register_channel(spec.name, "json", schema_id)
-            self._channel_of[spec.name] = cid
-            self._topic_of[cid] = spec.name
-        self._writer.add_metadata(RUN_METADATA_NAME, metadata.to_mcap())
-        if config is not None:
-            text = dump_config(config)
-            crc = f"{zlib.crc32(text.encode()):08x}"
-            self._writer.add_metadata(CONFIG_METADATA_NAME, {"format": "yaml", "yaml": text, "crc32": crc})
-            self._writer.add_attachment(
-                create_time=time.time_ns(),
-                log_time=self._start_ns,
-                name=CONFIG_ATTACHMENT_NAME,
-                media_type="application/yaml",
-                data=text.encode(),
-            )
+        yaml = dump_config(config) if config is not None else None
+        self._writer, self._channel_of = start_mcap(
+            self._file, metadata.to_mcap(), yaml, self._start_ns, chunk_size, compression
+        )
         self._flush_to_disk()
         self._thread = threading.Thread(target=self._run, name="mcap-recorder", daemon=True)
         self._thread.start()
-
-    @classmethod
-    def open(
-        cls,
-        path: Path,
-        metadata: RunMetadata,
-        config: AcrobotConfig | None = None,
-        queue_size: int = 65536,
-        **options: Any,
-    ) -> Recorder:
-        return cls(Path(path), metadata, config, queue_size, **options)
 
     # -- producer side (real-time safe) ------------------------------------------------
 
@@ -317,16 +314,7 @@ class Recorder:
         try:
             self._write_stats()
             s = self.stats
-            self._writer.add_metadata(
-                RECORDER_METADATA_NAME,
-                {
-                    "queued": str(s.queued),
-                    "written": str(s.written),
-                    "dropped": str(s.dropped),
-                    "encode_errors": str(s.encode_errors),
-                    "dropped_by_topic": json.dumps(dict(s.dropped_by_topic), sort_keys=True),
-                },
-            )
+            add_recorder_metadata(self._writer, s.queued, s.written, s.dropped, s.encode_errors, s.dropped_by_topic)
             self._writer.finish()  # type: ignore[no-untyped-call]
             self._file.flush()
             if self._fsync:
@@ -336,13 +324,3 @@ class Recorder:
         finally:
             self._file.close()
         return self.stats
-
-    def __enter__(self) -> Recorder:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        stats = self.close()
-        if stats.error is not None and exc_type is None:
-            raise RecorderError(stats.error)

@@ -155,7 +155,11 @@ class CyclicLoop:
         frames, self._frames = self._frames, []
         for event in self.safety.drain():
             if log is not None:
-                log(topics.SAFETY_EVENTS, t, {"kind": event.kind, "reason": event.reason, "cycle": event.cycle})
+                log(
+                    topics.SAFETY_EVENTS,
+                    t,
+                    {"kind": event.kind, "reason": event.reason, "cycle": event.cycle, "trip": event.trip},
+                )
         if log is None:
             return
         s = self.state

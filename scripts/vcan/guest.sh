@@ -5,7 +5,8 @@
 # (written by run-tests.sh) and receives: booted, pytest.log, junit.xml, rc,
 # or infra_error (one line: why the environment could not be set up).
 RES="$1"
-. "$RES/guest.env"   # ROOT PY_BASE PY_VER PYTEST_ARGS
+# shellcheck disable=SC1091
+. "$RES/guest.env" # ROOT PY_BASE PY_VER PYTEST_ARGS GUEST_CMD
 echo booted >"$RES/booted"
 
 infra() {

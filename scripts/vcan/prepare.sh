@@ -99,7 +99,7 @@ if [ ! -f "$KROOT/.ok" ]; then
     VMLINUZ="$KROOT/boot/vmlinuz-$KVER"
     (cd "$DEBS" && apt-get download -qq "$KPKG" >/dev/null 2>&1) || die "apt-get download $KPKG failed"
   fi
-  deb="$(ls "$DEBS"/"$KPKG"_*.deb | head -n1)"
+  deb="$(find "$DEBS" -maxdepth 1 -name "${KPKG}_*.deb" | head -n1)"
   log "unpacking $(basename "$deb")"
   rm -rf "$KROOT"
   mkdir -p "$KROOT"
@@ -123,7 +123,7 @@ SITE="$VENV/lib/$PYVER/site-packages"
 # The image is valid while the interpreter, the set of installed distributions (name +
 # version, from their dist-info directory names) and the top-level .pth/.py files (an
 # editable install's finder, which `pip install -e .` rewrites) are unchanged.
-KEY="$( { echo "$BASE $PYVER $VENV"; "$VENV/bin/python" --version; ls "$SITE" | grep -E '\.(dist|egg)-info$' | sort; \
+KEY="$( { echo "$BASE $PYVER $VENV"; "$VENV/bin/python" --version; find "$SITE" -maxdepth 1 -name '*-info' | sort; \
   cat "$SITE"/*.pth "$SITE"/*.py 2>/dev/null || true; } | sha256sum | cut -c1-16)"
 IMG="$VM/env.img"
 if [ ! -f "$IMG" ] || [ "$(cat "$VM/env.key" 2>/dev/null)" != "$KEY" ]; then

@@ -205,7 +205,7 @@ def test_table_output_lists_every_check(tmp_path: Path) -> None:
     lines = res.stdout.splitlines()
     assert lines[0].split()[:2] == ["check", "status"]
     assert any(line.startswith("commanded torque") and " FAIL " in line for line in lines)
-    assert lines[-1].startswith("FAIL: ")
+    assert lines[-1].startswith("audit FAIL (")
 
 
 def test_missing_topic_and_bad_limits_file_exit_2(tmp_path: Path) -> None:

@@ -148,3 +148,30 @@ def test_torque_limit_is_applied_per_case() -> None:
     res = simulate_batch(CFG.plant, lambda: make_controller("lqr", CFG), init, settings, cases)
     assert res.peak_torque.tolist() == [10.0, 100.0]
     assert res.peak_torque_raw[0] > 100.0
+
+
+def test_passive_joint_pulses_start_when_scheduled() -> None:
+    settings = BatchSettings(
+        duration=0.6, step=1e-3, pulse_count=1, pulse_duration=0.05, pulse_window=(0.2, 0.4), record_every=1
+    )
+    cases = CaseParams.uniform(3, CFG.plant, settings, pulse_amplitude=5.0)
+    cases = CaseParams(**{**cases.__dict__, "pulse_amplitude": np.array([0.0, 5.0, 5.0])})
+    res = simulate_batch(
+        CFG.plant, lambda: make_controller("none", CFG), JointState(*np.zeros((4, 3))), settings, cases
+    )
+    assert not np.any(res.trajectory[:, 0, :4])  # no pulse: the upright equilibrium is kept exactly
+    moved = np.flatnonzero(np.abs(res.trajectory[:, 1, 2]) > 0)
+    assert 0.2 <= res.time[moved[0]] <= 0.4  # the first push arrives inside the pulse window
+    assert abs(res.final.omega_p[1]) > 0.01
+
+
+def test_noise_is_seeded() -> None:
+    init = seeded_states(4, seed=2, scale=0.005)
+
+    def run(seed: int) -> np.ndarray:
+        st = BatchSettings(duration=0.2, step=1e-3, seed=seed)
+        cases = CaseParams.uniform(4, CFG.plant, st, velocity_noise_std=0.05, torque_noise_std=1.0)
+        return np.stack(simulate_batch(CFG.plant, lambda: make_controller("lqr", CFG), init, st, cases).final)
+
+    assert np.array_equal(run(1), run(1))
+    assert not np.array_equal(run(1), run(2))

@@ -67,8 +67,9 @@ class _RigTransport(Transport):
 
 
 class Rig:
-    def __init__(self, cfg: AcrobotConfig | None = None, boot: bool = True) -> None:
+    def __init__(self, cfg: AcrobotConfig | None = None, boot: bool = True, idle: bool = True) -> None:
         self.cfg = cfg or make_config()
+        self.idle = idle  # False: an emulator with no idle time, so nothing is computed ahead
         self.channel = f"fwsim-test-{next(_ids)}"
         self.emu_tp = CanTransport(can.Bus(interface="virtual", channel=self.channel))
         self.master = CanTransport(can.Bus(interface="virtual", channel=self.channel))
@@ -89,7 +90,16 @@ class Rig:
     # ---- frames -------------------------------------------------------------------------------------------
     def pump(self, collect: bool = True) -> None:
         for _ in range(100000):  # bounded: the emulator never produces frames on its own without input
-            if not self.emu.step(0.0):
+            if self.idle:
+                if not self.emu.step(0.0):
+                    break
+            elif (msg := self.emu_tp.recv(0.0)) is not None:
+                self.emu.process_frame(msg)
+                self.emu.poll()
+            else:
+                break
+        for _ in range(1_000_000 if self.idle else 0):  # idle time: the wall-clock plant computed ahead
+            if not self.emu.idle(budget_s=1.0):
                 break
         if collect:
             while (m := self.master.recv(0.0)) is not None:

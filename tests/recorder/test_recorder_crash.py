@@ -21,7 +21,7 @@ import sys, time
 from pathlib import Path
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
 meta = RunMetadata.collect(command="crash-test")
-rec = Recorder.open(Path(sys.argv[1]), meta, None)
+rec = Recorder.open(Path(sys.argv[1]), meta, None, backend=sys.argv[2])
 print(meta.start_ns, flush=True)
 t0 = time.monotonic()
 i = 0
@@ -38,9 +38,10 @@ while i < 60000:
 """
 
 
-def test_sigkill_loses_at_most_about_a_second(tmp_path: Path) -> None:
+def test_sigkill_loses_at_most_about_a_second(tmp_path: Path, recorder_backend: str) -> None:
     path = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(path)], stdout=subprocess.PIPE, text=True)
+    cmd = [sys.executable, "-c", _CHILD, str(path), recorder_backend]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
     try:
         ready, _, _ = select.select([proc.stdout], [], [], 20.0)
         assert ready, "child did not start within 20 s"

@@ -296,21 +296,25 @@ def test_sigkill_then_rpdo_watchdog_cuts_torque_within_its_cycles(vcan_channel: 
             time.sleep(0.5)  # frames the controller had queued are on the bus by now
             while bus.recv(timeout=0.2) is not None:
                 pass
-            emcy_at = zero_at = None
+            emcy_at = None
             history = []
             for n in range(1, rpdo_cycles + 6):
                 sw, torque, emcys = _sync_and_read(bus, 30.0 * SLOW)
                 history.append((n, _statusword_state(sw), torque))
                 if emcy_at is None and any(struct.unpack_from("<H", m.data)[0] == 0x8250 for m in emcys):
                     emcy_at = n
-                if zero_at is None and torque == 0:
-                    zero_at = n
-            # The drive holds the dead controller's last torque until its watchdog trips...
+            trip_at = next((n for n, state, _ in history if state != "operation_enabled"), None)
+            zero_at = next((n for n, _, t in history if t == 0), None)
+            procs.mark(f"after the kill: trip at SYNC {trip_at}, EMCY 0x8250 by SYNC {emcy_at}: {history}")
+            # The drive holds the dead controller's last torque until its watchdog trips, after the
+            # configured cycles (one more if the kill fell between a SYNC and its RPDO)...
             assert history[0][2] != 0, history
-            # ...after the configured cycles (a kill between a SYNC and its RPDO costs one more).
-            assert emcy_at is not None and emcy_at <= rpdo_cycles + 1, history
-            assert zero_at is not None and zero_at <= emcy_at + 1, history
+            assert trip_at is not None and rpdo_cycles <= trip_at <= rpdo_cycles + 1, history
+            # ...then the torque is zero over the very next cycle (a TPDO reports the cycle just ended),
+            # and the EMCY leaves right behind the tripping cycle's TPDOs.
+            assert zero_at is not None and zero_at <= trip_at + 1, history
             assert all(t == 0 for n, _, t in history if n >= zero_at), history
+            assert emcy_at is not None and emcy_at <= trip_at + 1, history
             assert history[-1][1] == "switch_on_disabled", history
     finally:
         procs.close()

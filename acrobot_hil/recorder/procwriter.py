@@ -1,0 +1,250 @@
+"""Recorder backend that encodes, compresses and writes in a separate process.
+
+Why a process: a writer thread shares the GIL with the 1 kHz control loop, so its
+JSON encoding and zstd compression delay the loop's wake-ups. Here ``log()`` only
+serialises the message cheaply (``ring.serialise``: struct-packing for all-numeric
+topics, a pickle otherwise) and copies it into a shared-memory ring under a
+``threading.Lock`` (several producing threads); the writer process
+(``writerproc``) does everything else on its own interpreter. No
+``multiprocessing.Queue``: its feeder thread pickles under the control process's
+GIL, which is what we are avoiding.
+
+The ring lives in an anonymous memory file (``memfd_create``; an unlinked temporary
+file elsewhere) handed to the child as a descriptor: nothing named in /dev/shm that
+a SIGKILL could leak, and no resource-tracker process. The child is a fresh
+interpreter started with ``subprocess`` (see ``writerproc`` for why not
+multiprocessing's start methods). Start-up costs a few hundred milliseconds,
+paid in ``open()``, never in the loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import mmap
+import os
+import struct
+import subprocess
+import sys
+import tempfile
+import threading
+from collections.abc import Mapping
+from multiprocessing import Pipe
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType
+
+import acrobot_hil
+from acrobot_hil.config.loader import dump_config
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.recorder import ring, topics
+from acrobot_hil.recorder.metadata import RunMetadata
+from acrobot_hil.recorder.writer import Recorder, RecorderError, RecorderStats
+
+_MAX_RING = 1 << 26  # bytes; the record-count limit (queue_size) usually binds first
+_BYTES_PER_RECORD = 160  # ring bytes reserved per queue_size slot (a pickled CAN frame is ~150 B)
+
+
+def _memory_file(size: int) -> int:
+    """A descriptor of ``size`` zeroed bytes of shareable memory, not visible under any name."""
+    if hasattr(os, "memfd_create"):
+        fd = os.memfd_create("acrobot-recorder-ring", 0)
+    else:  # pragma: no cover - non-Linux POSIX
+        with tempfile.TemporaryFile() as f:
+            fd = os.dup(f.fileno())
+    os.ftruncate(fd, size)
+    return fd
+
+
+def _child_env() -> dict[str, str]:
+    # The child must import this very checkout of acrobot_hil, whatever sys.path tricks the parent used.
+    root = str(Path(acrobot_hil.__file__).resolve().parent.parent)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
+    return env
+
+
+class ProcessRecorder(Recorder):
+    """``Recorder`` whose writer is a separate process fed through a shared-memory ring."""
+
+    def __init__(
+        self,
+        path: Path,
+        metadata: RunMetadata,
+        config: AcrobotConfig | None = None,
+        queue_size: int = 65536,
+        flush_interval: float = 0.5,
+        fsync: bool = True,
+        chunk_size: int = 1 << 20,
+        compression: CompressionType = CompressionType.ZSTD,
+        start_timeout: float = 60.0,
+        **_thread_options: Any,  # batch / yield_s tune the thread backend only
+    ) -> None:
+        if queue_size < 1:
+            raise ValueError("queue_size must be at least 1")
+        self.path = Path(path)
+        self.metadata = metadata
+        self._max = queue_size
+        self._topic_table = {name: (i, ring.CODECS[i]) for i, name in enumerate(topics.ALL_TOPICS)}
+        self._lock = threading.Lock()  # producers among themselves; stats vs close
+        self._closed = False
+        self._dropped = 0
+        self._dropped_by_topic: dict[str, int] = {}
+        self._local_errors = 0  # messages that could not even be serialised
+        self._consumed_seen = 0  # the writer's CONSUMED word, re-read only when the count limit seems reached
+        self._final: tuple[int, int] | None = None  # (written, encode_errors) once closed
+        self._error: str | None = None
+        capacity = ring.align8(min(max(queue_size * _BYTES_PER_RECORD, 1 << 16), _MAX_RING))
+        memfd = _memory_file(ring.HEADER + capacity)
+        try:
+            self._mem = mmap.mmap(memfd, ring.HEADER + capacity)
+        except OSError:
+            os.close(memfd)
+            raise
+        self._buf = memoryview(self._mem)
+        self._ring = ring.RingProducer(self._buf, capacity)
+        self._conn, child = Pipe(duplex=True)
+        yaml = dump_config(config) if config is not None else None
+        setup: tuple[Any, ...] = (capacity, str(self.path), metadata.to_mcap(), yaml, metadata.start_ns)
+        setup += (flush_interval, fsync, chunk_size, compression)
+        cmd = [sys.executable, "-m", "acrobot_hil.recorder.writerproc", str(child.fileno()), str(memfd)]
+        self._proc: subprocess.Popen[bytes] | None = None
+        reply: Any
+        fds = (child.fileno(), memfd)
+        try:
+            # New session: Ctrl-C and job-control signals meant for the terminal's process group do not reach it.
+            self._proc = subprocess.Popen(
+                cmd, pass_fds=fds, env=_child_env(), stdin=subprocess.DEVNULL, start_new_session=True
+            )
+        except OSError as err:
+            reply = ("error", f"writer process failed to start: {err}")
+        finally:
+            child.close()  # the parent keeps no copy: the child's end must see EOF when we die
+            os.close(memfd)
+        if self._proc is not None:
+            try:
+                self._conn.send(setup)
+                reply = self._conn.recv() if self._conn.poll(start_timeout) else ("error", "did not start in time")
+            except (OSError, EOFError):
+                reply = ("error", f"writer process exited during start-up (exit code {self._proc.poll()})")
+        if reply[0] != "ready":
+            self._abandon()
+            message = str(reply[1])
+            raise RecorderError(message if message.startswith(str(self.path)) else f"{self.path}: {message}")
+        self.writer_pid: int = int(reply[1])
+
+    def _abandon(self) -> None:
+        if self._proc is not None:
+            with contextlib.suppress(Exception):
+                self._proc.kill()
+                self._proc.wait(5.0)
+        self._release()
+
+    def _release(self) -> None:
+        with contextlib.suppress(Exception):
+            self._conn.close()
+        self._buf.release()
+        with contextlib.suppress(Exception):
+            self._mem.close()
+
+    # -- producer side (real-time safe) ------------------------------------------------
+
+    def log(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
+        """Copy one record into the ring; never waits for the writer. ``t`` is seconds since run start."""
+        entry = self._topic_table.get(topic)
+        if entry is None:
+            raise ValueError(f"unknown topic {topic!r}; known topics: {', '.join(topics.ALL_TOPICS)}")
+        index, codec = entry
+        values = None if codec is None else ring.fixed_values(codec, msg)
+        with self._lock:
+            if not self._closed:
+                r = self._ring
+                if r.queued - self._consumed_seen >= self._max:
+                    self._consumed_seen = ring.read_u64(self._buf, ring.CONSUMED)
+                if r.queued - self._consumed_seen < self._max:
+                    stored: bool | None = None
+                    if values is not None:
+                        try:
+                            if None in values:  # a nullable number travels as NaN (both are written as null)
+                                values = tuple(math.nan if v is None else v for v in values)
+                            stored = r.put_fixed(index, t, codec, values)  # type: ignore[arg-type]
+                        except (struct.error, TypeError, ValueError, OverflowError):
+                            stored = None  # not the fixed layout's types (e.g. an array): pickle it
+                    if stored is None:
+                        try:
+                            stored = r.put_bytes(index, t, ring.pickled(msg))
+                        except Exception:  # cannot be serialised: counted like the thread backend's encode errors
+                            self._local_errors += 1
+                            return
+                    if stored:
+                        return
+            self._dropped += 1
+            self._dropped_by_topic[topic] = self._dropped_by_topic.get(topic, 0) + 1
+            if not self._closed:
+                self._ring.publish_dropped(self._dropped)
+
+    @property
+    def pending(self) -> int:
+        """Records in the ring not yet taken by the writer."""
+        with self._lock:
+            if self._closed:
+                return 0
+            return self._ring.queued - ring.read_u64(self._buf, ring.CONSUMED)
+
+    @property
+    def stats(self) -> RecorderStats:
+        with self._lock:
+            return self._stats_locked()
+
+    def _stats_locked(self) -> RecorderStats:
+        if self._final is not None:
+            written, errors = self._final
+        else:
+            written = ring.read_u64(self._buf, ring.WRITTEN)
+            errors = ring.read_u64(self._buf, ring.ENCODE_ERRORS)
+        return RecorderStats(
+            queued=self._ring.queued,
+            written=written,
+            dropped=self._dropped,
+            encode_errors=errors + self._local_errors,
+            dropped_by_topic=dict(self._dropped_by_topic),
+            error=self._error,
+        )
+
+    # -- closing ------------------------------------------------------------------------
+
+    def close(self, timeout: float = 30.0) -> RecorderStats:
+        """Let the writer drain the ring and finish the file; idempotent, bounded by ``timeout``."""
+        with self._lock:
+            if self._closed:
+                return self._stats_locked()
+            self._closed = True
+            final = ("close", self._ring.queued, self._dropped, dict(self._dropped_by_topic), self._local_errors)
+            written, errors = ring.read_u64(self._buf, ring.WRITTEN), ring.read_u64(self._buf, ring.ENCODE_ERRORS)
+            self._final = (written, errors)  # what stats shows until the writer's own final count arrives
+        proc = self._proc
+        assert proc is not None
+        reply: Any = None
+        try:
+            self._conn.send(final)
+            if self._conn.poll(timeout):
+                reply = self._conn.recv()
+        except (OSError, EOFError):
+            reply = None
+        if reply is not None and reply[0] == "done":
+            written, errors, error = int(reply[1]), int(reply[2]), reply[3]
+        elif reply is None and proc.poll() is None:
+            error = f"{self.path}: writer process did not finish within {timeout} s"
+        else:
+            error = f"{self.path}: writer process ended without closing the file (exit code {proc.poll()})"
+        try:
+            proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5.0)
+        with self._lock:
+            self._final = (written, errors)
+            self._error = self._error or error
+            self._release()
+        return self.stats
