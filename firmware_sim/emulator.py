@@ -23,9 +23,10 @@ function of the frames received.
 * Ticks are therefore fixed as soon as the last input change is known, and the emulator
   computes them *ahead*, in idle time (``idle``: slices of ~50 µs between frames, so a frame
   waits at most one slice): after SYNC k up to the nominal next SYNC (arrival + 0x1006 period)
-  plus a lead, and always up to now + lead (lead = max(h, period/10)), so a late SYNC finds its
-  ticks ready too. A SYNC then only picks tick j; the ticks after j+1, computed with the old
-  input, are dropped. If tick j+1 is not computed yet (a SYNC later than the lead, no idle time)
+  plus a lead, and always at least a lead ahead of now (lead = max(h, period/10); when it has
+  to wake up for that, it computes three leads ahead), so a late SYNC finds its ticks ready
+  too. A SYNC then only picks tick j; the ticks after j+1, computed with the old input, are
+  dropped. If tick j+1 is not computed yet (a SYNC later than the lead, no idle time)
   the SYNC handler integrates the missing ticks itself (``counters.sync_substeps`` counts them).
   Either way the numbers are the same: results depend only on the arrival times of frames,
   not on how much idle work ran or how it was sliced.
@@ -82,6 +83,12 @@ from firmware_sim.motor import Motor
 from firmware_sim.node import Node
 from firmware_sim.plant import Plant
 from firmware_sim.ticks import TickIntegrator
+
+_CHUNK_LEADS = 3  # idle work, once woken, runs this many leads ahead of now
+
+
+# Frames served per step() after a stall before the watchdogs are judged (bounds the catch-up work).
+_MAX_DRAIN = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -224,11 +231,18 @@ class Emulator:
                 time.sleep(0.01)
 
     def step(self, timeout: float) -> bool:
-        """Receive at most one frame (waiting up to ``timeout`` s), process it, poll, then one slice of
-        idle work. True if a frame came."""
+        """Receive a frame (waiting up to ``timeout`` s) and any already queued behind it, process them,
+        poll, then one slice of idle work. True if a frame came."""
         msg = self.transport.recv(timeout)
         if msg is not None:
             self.process_frame(msg)
+            # Serve what queued up during a stall before judging the wall-clock watchdogs in poll():
+            # a SYNC or heartbeat already waiting in the queue is not a lost one.
+            for _ in range(_MAX_DRAIN):
+                queued = self.transport.recv(0.0)
+                if queued is None:
+                    break
+                self.process_frame(queued)
         self.poll()
         self.idle()
         return msg is not None
@@ -245,9 +259,9 @@ class Emulator:
     def _lead(self) -> float:
         return max(self.plant.step, 0.1 * self._period())
 
-    def _target_tick(self, now: float) -> int:
+    def _target_tick(self, now: float, ahead_of_now: float) -> int:
         """The frontier idle work aims at: a SYNC up to the horizon finds its ticks j and j+1 ready."""
-        horizon = now + self._lead()
+        horizon = now + ahead_of_now
         if self._next_sync_wall is not None:
             horizon = max(horizon, self._next_sync_wall + self._lead())
         return self._ticks.tick_at(horizon) + 1
@@ -260,7 +274,10 @@ class Emulator:
         now = self.clock()
         self._now = now
         try:
-            done = self._ticks.extend(self.drive.demand, self._target_tick(now) - self._ticks.frontier, budget_s)
+            # Past the nominal SYNC, work in chunks of a few ticks: one wake-up per tick would cost more
+            # than the tick itself on a loaded machine.
+            target = self._target_tick(now, _CHUNK_LEADS * self._lead())
+            done = self._ticks.extend(self.drive.demand, target - self._ticks.frontier, budget_s)
             if done:
                 self._settle(now)
             return done
@@ -275,7 +292,7 @@ class Emulator:
         if not self._wall_ticks:
             return cap
         now = self.clock()
-        if self._target_tick(now) > self._ticks.frontier:
+        if self._target_tick(now, self._lead()) > self._ticks.frontier:
             return 0.0
         due = self._ticks.wall_of(self._ticks.frontier) - self._lead()
         return max(0.0, min(cap, due - now))

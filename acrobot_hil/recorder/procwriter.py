@@ -79,7 +79,8 @@ class ProcessRecorder(Recorder):
         chunk_size: int = 1 << 20,
         compression: CompressionType = CompressionType.ZSTD,
         start_timeout: float = 60.0,
-        **_thread_options: Any,  # batch / yield_s tune the thread backend only
+        batch: int | None = None,  # accepted so callers can switch backends; tunes the thread backend only
+        yield_s: float | None = None,  # likewise
     ) -> None:
         if queue_size < 1:
             raise ValueError("queue_size must be at least 1")
