@@ -85,3 +85,9 @@ def test_cli_validate_prints_resolved_config_and_rejects_bad_file(tmp_path: Path
     res = _cli("config", "show", str(bad))
     assert res.returncode == 2
     assert res.stderr.strip() == f"error: {bad}: plant.l_p: Input should be greater than 0"
+
+
+@pytest.mark.parametrize("path", sorted((REPO / "configs").glob("*.yaml")), ids=lambda p: p.name)
+def test_every_shipped_config_validates(path: Path) -> None:
+    cfg = load_config(path)
+    assert parse_config(__import__("yaml").safe_load(dump_config(cfg))) == cfg
