@@ -62,10 +62,12 @@ can.util.VALID_INTERFACES = frozenset(can.util.VALID_INTERFACES | {"loopback"}) 
 class EmulatorProcess:
     """The emulator in a child process, reachable over one loopback TCP connection."""
 
-    def __init__(self, rate: float, duration: float, realtime: bool) -> None:
+    def __init__(self, rate: float, duration: float, realtime: bool, truth_frames: bool = True) -> None:
         cmd = [sys.executable, __file__, "--serve-emulator", "--rates", str(rate), "--duration", str(duration)]
         if not realtime:
             cmd.append("--no-realtime")
+        if not truth_frames:
+            cmd.append("--no-truth-frames")
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline()
@@ -82,7 +84,7 @@ class EmulatorProcess:
             self.proc.wait(timeout=5)
 
 
-def serve_emulator(rate: float, duration: float, realtime: bool) -> int:
+def serve_emulator(rate: float, duration: float, realtime: bool, truth_frames: bool) -> int:
     """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit)."""
     import os
     import socket
@@ -95,7 +97,7 @@ def serve_emulator(rate: float, duration: float, realtime: bool) -> int:
     if realtime:
         with contextlib.suppress(OSError):
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(70))
-    cfg = bench_config(rate, duration, realtime)
+    cfg = bench_config(rate, duration, realtime, truth_frames=truth_frames)
     server = socket.socket()
     server.bind(("127.0.0.1", 0))
     server.listen(1)
@@ -111,13 +113,16 @@ def serve_emulator(rate: float, duration: float, realtime: bool) -> int:
     return 0
 
 
-def bench_config(rate: float, duration: float, realtime: bool, log_frames: bool = True) -> AcrobotConfig:
+def bench_config(
+    rate: float, duration: float, realtime: bool, log_frames: bool = True, truth_frames: bool = True
+) -> AcrobotConfig:
     cfg = load_config(REPO / "configs" / "paper.yaml")
     return with_overrides(
         cfg,
         {
             "bus": {"cycle_rate": rate, "sync_timeout_cycles": 100000, "heartbeat_consumer_ms": 10000},
-            "emulator": {"clock": "wall"},
+            # A real drive sends no ground-truth frames; --no-truth-frames measures that bus.
+            "emulator": {"clock": "wall", "truth_frames": truth_frames},
             "runtime": {
                 "duration": duration,
                 "pacing": "wall",
@@ -151,7 +156,9 @@ def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool) -> dict[str, flo
     child = None
     opts = RunOptions(out=path, show_status=False)
     if separate:
-        child = EmulatorProcess(cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime)
+        child = EmulatorProcess(
+            cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime, cfg.emulator.truth_frames
+        )
         opts = RunOptions(out=path, show_status=False, interface="loopback", channel=child.channel)
     try:
         out = run_service(cfg, opts, echo=lambda _l: None)
@@ -170,7 +177,9 @@ def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
     child: EmulatorProcess | None = None
     emu: Any = None
     if separate:
-        child = EmulatorProcess(cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime)
+        child = EmulatorProcess(
+            cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime, cfg.emulator.truth_frames
+        )
         channel = child.channel
         bus = can.Bus(interface="loopback", channel=channel)
     else:
@@ -264,21 +273,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=REPO / "bench" / "out" / "bench_loop.json")
     ap.add_argument("--emulator", choices=("process", "thread"), default="process", help="where the emulator runs")
     ap.add_argument("--no-log-frames", action="store_true", help="our loop without /can/frames logging")
+    ap.add_argument("--no-truth-frames", action="store_true", help="emulator without its debug ground-truth frames")
     ap.add_argument("--serve-emulator", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.serve_emulator:
-        return serve_emulator(float(args.rates), args.duration, not args.no_realtime)
+        return serve_emulator(float(args.rates), args.duration, not args.no_realtime, not args.no_truth_frames)
     separate = args.emulator == "process"
     results: dict[str, Any] = {
         "duration_s": args.duration,
         "repeats": args.repeats,
         "emulator": args.emulator,
         "log_frames": not args.no_log_frames,
+        "truth_frames": not args.no_truth_frames,
         "rates": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
         for rate in (float(r) for r in args.rates.split(",")):
-            cfg = bench_config(rate, args.duration, not args.no_realtime, not args.no_log_frames)
+            cfg = bench_config(
+                rate, args.duration, not args.no_realtime, not args.no_log_frames, not args.no_truth_frames
+            )
             ours, base = [], []
             for _ in range(args.repeats):  # interleaved, so both see the same machine load
                 ours.append(run_ours(cfg, Path(tmp), separate))
