@@ -87,10 +87,6 @@ from firmware_sim.ticks import TickIntegrator
 _CHUNK_LEADS = 3  # idle work, once woken, runs this many leads ahead of now
 
 
-# Frames served per step() after a stall before the watchdogs are judged (bounds the catch-up work).
-_MAX_DRAIN = 64
-
-
 @dataclass(frozen=True, slots=True)
 class TruthSample:
     """Ground truth at a SYNC: plant time (s), SYNC count, joint state (rad, rad/s), torque applied (N·m)."""
@@ -231,18 +227,11 @@ class Emulator:
                 time.sleep(0.01)
 
     def step(self, timeout: float) -> bool:
-        """Receive a frame (waiting up to ``timeout`` s) and any already queued behind it, process them,
-        poll, then one slice of idle work. True if a frame came."""
+        """Receive at most one frame (waiting up to ``timeout`` s), process it, poll, then one slice of
+        idle work. True if a frame came."""
         msg = self.transport.recv(timeout)
         if msg is not None:
             self.process_frame(msg)
-            # Serve what queued up during a stall before judging the wall-clock watchdogs in poll():
-            # a SYNC or heartbeat already waiting in the queue is not a lost one.
-            for _ in range(_MAX_DRAIN):
-                queued = self.transport.recv(0.0)
-                if queued is None:
-                    break
-                self.process_frame(queued)
         self.poll()
         self.idle()
         return msg is not None

@@ -9,7 +9,7 @@ import can
 import pytest
 from fwsim_rig import DRIVE, Rig, emcy_codes, make_config
 
-from acrobot_hil.canopen import EmcyCode, NmtCommand, NmtState, State, heartbeat_message, sync_message
+from acrobot_hil.canopen import EmcyCode, NmtCommand, NmtState, State, heartbeat_message
 
 TAU_RAW = 400  # per-mille → 40 N·m with the default rated torque
 
@@ -126,23 +126,6 @@ def test_sync_loss_in_lockstep_mode_uses_a_wall_clock_watchdog() -> None:
         # No further cycles will come: torque is cut at once, not ramped over 10 cycles.
         assert rig.emu.drive.state is State.FAULT
         assert rig.emu.drive.demand == 0.0 and rig.emu.motor.torque == 0.0
-    finally:
-        rig.close()
-
-
-def test_a_sync_queued_during_an_emulator_stall_is_not_a_lost_sync() -> None:
-    # After a stall the queue holds [RPDO, SYNC]: the SYNC must be served before the
-    # wall-clock SYNC-loss watchdog is judged, or a live controller gets its drive faulted.
-    rig = Rig(make_config(emulator={"lockstep_sync_timeout_s": 0.2}))
-    try:
-        rig.enable()
-        _run_enabled(rig, 5)
-        rig.master.send(can.Message(arbitration_id=0x200 + DRIVE, data=bytes([0x0F, 0, 0, 0]), is_extended_id=False))
-        rig.master.send(sync_message(None))
-        rig.clock.t += 0.3  # the emulator was stalled while both frames queued
-        rig.pump()
-        assert EmcyCode.SYNC_CONTROLLER not in emcy_codes(rig.take())
-        assert rig.emu.drive.state is State.OPERATION_ENABLED
     finally:
         rig.close()
 
