@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  batch RK4: {t_batch:.3f} s; max |final state difference| vs ZOH solve_ivp {diff:.2e}")
     rows = [
         {
-            "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s, 1 kHz ZOH",
+            "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s, 1 kHz ZOH (target ≥ 50×)",
             "value": t_batch,
             "unit": "s",
             "baseline": "solve_ivp per case, per control period",
@@ -144,7 +144,12 @@ def main(argv: list[str] | None = None) -> int:
                 "ratio": 120.0 / r.wall_time,
             }
         )
+    notes = [
+        f"median of {args.repeats} runs; lqr controller, section IV plant, no torque limit",
+        f"max |final state difference| batch vs ZOH solve_ivp: {diff:.2e}",
+    ]
     out = {
+        "notes": notes,
         "cases": args.cases,
         "duration_s": args.duration,
         "repeats": args.repeats,

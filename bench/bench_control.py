@@ -4,8 +4,10 @@ Usage: .venv/bin/python bench/bench_control.py [--json out.json] [--rounds N]
 
 Every method is timed in the same run, interleaved round by round, on the same seeded
 states; each round times a block of calls with perf_counter_ns and the reported figure is the
-median per-call time over rounds (µs). "kapitza numpy (1 state)" is the term-by-term numpy
-reference evaluated on one state; "per state, N=4096" is the same code on a batch.
+median per-call time over rounds (µs). Each law's baseline is its own numpy implementation
+(``torque_batch``, the term-by-term vectorised twin used by batch simulation) called on one
+state at a time: what one would get by running the batch code inside the loop. "per state,
+N=4096" is that numpy code on a batch, set beside the same code on one state.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +30,34 @@ from acrobot_hil.dynamics import JointState
 
 BLOCK = 64
 BATCH = 4096
+NUMPY_BLOCK = 16  # the numpy path is ~30x slower: fewer calls per block keep rounds short
+# (candidate, its baseline, what the baseline is): the rows of the results table.
+PAIRS = (
+    ("kapitza fast (scalar math)", "kapitza numpy (1 state)", "numpy implementation, 1 state"),
+    ("kapitza-literal fast", "kapitza-literal numpy (1 state)", "numpy implementation, 1 state"),
+    ("lqr", "lqr numpy (1 state)", "numpy implementation, 1 state"),
+    ("pfl", "pfl numpy (1 state)", "numpy implementation, 1 state"),
+    (f"kapitza numpy, per state, N={BATCH}", "kapitza numpy (1 state)", "same numpy code, 1 state per call"),
+)
+
+
+def table_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per candidate beside its baseline; ratio = baseline ÷ candidate (> 1: candidate faster)."""
+    med = result["median_us"]
+    rows = []
+    for cand, base, label in PAIRS:
+        if cand in med and base in med:
+            rows.append(
+                {
+                    "metric": f"{cand}, per evaluation",
+                    "value": med[cand],
+                    "unit": "µs",
+                    "baseline": label,
+                    "baseline_value": med[base],
+                    "ratio": med[base] / med[cand],
+                }
+            )
+    return rows
 
 
 def _block_timer(fn: Callable[[JointState], object], states: list[JointState]) -> Callable[[], float]:
@@ -66,10 +97,13 @@ def main(argv: list[str] | None = None) -> int:
     methods: dict[str, Callable[[], float]] = {
         "kapitza fast (scalar math)": _block_timer(lambda s: kap.torque(s, 0.0), states),
         "kapitza-literal fast": _block_timer(lambda s: lit.torque(s, 0.0), states),
-        "kapitza numpy (1 state)": _block_timer(lambda s: kap.torque_batch(s, 0.0), single[:16]),
+        "kapitza numpy (1 state)": _block_timer(lambda s: kap.torque_batch(s, 0.0), single[:NUMPY_BLOCK]),
         f"kapitza numpy, per state, N={BATCH}": per_state_batch,
         "lqr": _block_timer(lambda s: lqr.torque(s, 0.0), states),
         "pfl": _block_timer(lambda s: pfl.torque(s, 0.0), states),
+        "kapitza-literal numpy (1 state)": _block_timer(lambda s: lit.torque_batch(s, 0.0), single[:NUMPY_BLOCK]),
+        "lqr numpy (1 state)": _block_timer(lambda s: lqr.torque_batch(s, 0.0), single[:NUMPY_BLOCK]),
+        "pfl numpy (1 state)": _block_timer(lambda s: pfl.torque_batch(s, 0.0), single[:NUMPY_BLOCK]),
     }
     for fn in methods.values():  # warm-up: imports, caches, branch predictors
         fn()
@@ -86,15 +120,21 @@ def main(argv: list[str] | None = None) -> int:
         p90 = float(np.percentile(samples[k], 90))
         print(f"{k:<{width}}  {v:14.3f}  {p90:8.3f}")
     print(f"numpy(1 state) / fast ratio: {ratio:.1f}x   (1 kHz budget: 1000 µs)")
+    out: dict[str, Any] = {
+        "median_us": med,
+        "p90_us": {k: float(np.percentile(v, 90)) for k, v in samples.items()},
+        "numpy_over_fast": ratio,
+        "rounds": args.rounds,
+        "block": BLOCK,
+        "numpy_block": NUMPY_BLOCK,
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+    }
+    out["rows"] = table_rows(out)
+    out["notes"] = [f"{args.rounds} interleaved rounds of {BLOCK}-call blocks ({NUMPY_BLOCK} for numpy on one state)"]
+    for r in out["rows"]:
+        print(f"{r['metric']}: {r['value']:.3f} µs vs {r['baseline']} {r['baseline_value']:.3f} µs: {r['ratio']:.1f}x")
     if args.json:
-        out = {
-            "median_us": med,
-            "numpy_over_fast": ratio,
-            "rounds": args.rounds,
-            "block": BLOCK,
-            "python": sys.version.split()[0],
-            "machine": platform.machine(),
-        }
         args.json.write_text(json.dumps(out, indent=2))
     return 0
 

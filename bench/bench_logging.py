@@ -13,7 +13,12 @@ start and end (the machine may be shared).
 
 Target: p99 with logging at most 10 % above p99 without.
 
+The baseline of every figure is the same loop with the recorder off, measured in the same
+run; in the results table each ratio is baseline ÷ value (off ÷ on: 1.0 = no cost, below
+1 the writer slows the loop; the target is a ratio of at least 1/1.10 = 0.91).
+
     .venv/bin/python bench/bench_logging.py [--seconds 5] [--repeats 4] [--backends thread,process]
+        [--json out.json]
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -100,6 +106,43 @@ def _stats(j: np.ndarray) -> dict[str, float]:
     }
 
 
+STATS = (("p50_us", "p50"), ("p99_us", "p99"), ("max_us", "max"))
+
+
+def table_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """Each backend's wake-up jitter beside the loop without logging; ratio = off ÷ on."""
+    med = result["median"]
+    target = result.get("target_ratio", 1.10)
+    rows = []
+    for b in (m for m in med if m != "off"):
+        for key, label in STATS:
+            on, off = med[b][key], med["off"][key]
+            rows.append(
+                {
+                    "metric": f"1 kHz loop wake-up jitter {label}, {b} writer"
+                    + (f" (target: ≤ {target:g} × off)" if key == "p99_us" else ""),
+                    "value": on,
+                    "unit": "µs",
+                    "baseline": "recorder off",
+                    "baseline_value": off,
+                    "ratio": off / on if on else None,
+                }
+            )
+        paired = result.get("p99_ratio_paired_median", {}).get(b)
+        if paired is not None:
+            rows.append(
+                {
+                    "metric": f"p99 on ÷ p99 off within each repeat, median, {b} writer",
+                    "value": paired,
+                    "unit": "",
+                    "baseline": "target",
+                    "baseline_value": target,
+                    "ratio": target / paired,
+                }
+            )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="length of each run (s)")
@@ -107,6 +150,7 @@ def main() -> None:
     ap.add_argument("--backends", default="thread,process", help="comma-separated recorder backends to compare")
     ap.add_argument("--batch", type=int, default=16, help="thread backend: records encoded per GIL hold")
     ap.add_argument("--yield-us", type=float, default=200.0, help="thread backend: pause between batches (us)")
+    ap.add_argument("--json", type=Path, default=None, help="also write the results here as JSON")
     args = ap.parse_args()
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     model = AcrobotModel.from_params(AcrobotConfig().plant)
@@ -156,22 +200,33 @@ def main() -> None:
     for b in backends:
         print(f"median over repeats of p99({b}) / p99(off) in the same repeat: {paired[b]:.2f}")
     print(f"load average (1/5/15 min): start {load_start}, end {load_end}")
-    print(
-        json.dumps(
-            {
-                "median": med,
-                "p99_ratio_vs_off": {b: med[b]["p99_us"] / med["off"]["p99_us"] for b in backends},
-                "p99_ratio_paired_median": paired,
-                "target_ratio": 1.10,
-                "dropped": dropped,
-                "loop_thread_cpu_us_per_record": {b: statistics.median(v) for b, v in cpu_us.items()},
-                "open_s": {b: statistics.median(v) for b, v in open_s.items()},
-                "records_per_cycle": 9,
-                "loadavg_start": load_start,
-                "loadavg_end": load_end,
-            }
-        )
-    )
+    result: dict[str, Any] = {
+        "median": med,
+        "p99_ratio_vs_off": {b: med[b]["p99_us"] / med["off"]["p99_us"] for b in backends},
+        "p99_ratio_paired_median": paired,
+        "target_ratio": 1.10,
+        "dropped": dropped,
+        "loop_thread_cpu_us_per_record": {b: statistics.median(v) for b, v in cpu_us.items()},
+        "open_s": {b: statistics.median(v) for b, v in open_s.items()},
+        "records_per_cycle": 9,
+        "loadavg_start": load_start,
+        "loadavg_end": load_end,
+        "seconds": args.seconds,
+        "repeats": args.repeats,
+    }
+    result["rows"] = table_rows(result)
+    result["notes"] = [
+        f"{args.repeats} repeats × {args.seconds:g} s per mode, interleaved",
+        f"{result['records_per_cycle']} records per cycle",
+        "dropped records: " + ", ".join(f"{b} {n}" for b, n in dropped.items()),
+        "loop-thread CPU per record: "
+        + ", ".join(f"{b} {v:.2f} µs" for b, v in result["loop_thread_cpu_us_per_record"].items()),
+        "Recorder.open(): " + ", ".join(f"{b} {v * 1e3:.0f} ms" for b, v in result["open_s"].items()),
+    ]
+    text = json.dumps(result)
+    print(text)
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
 
 
 if __name__ == "__main__":

@@ -135,17 +135,26 @@ def bench_config(
     )
 
 
-def summarise(jitter: np.ndarray, latency: np.ndarray, misses: int) -> dict[str, float]:
+def summarise(jitter: np.ndarray, latency: np.ndarray, misses: int, host: np.ndarray) -> dict[str, float]:
+    """Percentiles in µs. ``host``: last TPDO in → RPDO out per cycle (NaN where a TPDO was missing)."""
+    host = host[~np.isnan(host)]
+
     def p(a: np.ndarray, q: float) -> float:
         return float(np.percentile(a, q)) * 1e6 if a.size else math.nan
+
+    def mx(a: np.ndarray) -> float:
+        return float(a.max()) * 1e6 if a.size else math.nan
 
     return {
         "jitter_p50_us": p(jitter, 50),
         "jitter_p99_us": p(jitter, 99),
-        "jitter_max_us": float(jitter.max()) * 1e6 if jitter.size else math.nan,
+        "jitter_max_us": mx(jitter),
         "latency_p50_us": p(latency, 50),
         "latency_p99_us": p(latency, 99),
-        "latency_max_us": float(latency.max()) * 1e6 if latency.size else math.nan,
+        "latency_max_us": mx(latency),
+        "host_p50_us": p(host, 50),
+        "host_p99_us": p(host, 99),
+        "host_max_us": mx(host),
         "misses": float(misses),
         "cycles": float(jitter.size),
     }
@@ -169,7 +178,10 @@ def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool) -> dict[str, flo
         raise SystemExit(f"our loop did not run: {out.message}")
     st = out.result.stats
     n = out.result.run_cycles  # the balance phase only, as for the baseline
-    return summarise(st.jitter_s()[:n], st.latency_s()[:n], int(st.miss_flags()[:n].sum()))
+    rec = out.recorder
+    if rec is not None and rec.dropped:
+        print(f"warning: the recorder dropped {rec.dropped} records", file=sys.stderr)
+    return summarise(st.jitter_s()[:n], st.latency_s()[:n], int(st.miss_flags()[:n].sum()), st.host_s()[:n])
 
 
 def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
@@ -199,10 +211,12 @@ def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
     values: dict[int, bytes] = {}
     got = threading.Event()
     wanted = {p.cob_id for p in layout.tpdos}
+    t_in = [0.0]  # when the last TPDO of the cycle came in (canopen's notifier thread)
 
     def on_tpdo(can_id: int, data: bytearray, _timestamp: float) -> None:
         values[can_id] = bytes(data)
         if wanted <= values.keys():
+            t_in[0] = time.perf_counter()
             got.set()
 
     for cob in wanted:
@@ -211,6 +225,7 @@ def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
     n = round(cfg.runtime.duration / period)
     jitter = np.zeros(n)
     latency = np.zeros(n)
+    host = np.full(n, np.nan)
     misses = 0
     hb_next = 0.0
     d1, d2, e1 = (p.cob_id for p in layout.tpdos)
@@ -228,7 +243,8 @@ def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
         t_sync = time.perf_counter()
         got.wait(0.6 * period)
         tau = 0.0
-        if wanted <= values.keys():
+        complete = wanted <= values.keys()
+        if complete:
             _sw, pos_a, _tq = struct.unpack("<Hlh", values[d1])
             vel_a, _mode = struct.unpack("<lb", values[d2])
             pos_p, vel_p = struct.unpack("<Ll", values[e1])
@@ -242,6 +258,8 @@ def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
         network.send_message(rpdo, struct.pack("<Hh", 0x000F, sc.torque_to_permille(tau)))
         t_rpdo = time.perf_counter()
         latency[k] = t_rpdo - t_sync
+        if complete:
+            host[k] = t_rpdo - t_in[0]
         if t_rpdo > deadline + period:
             misses += 1
         if wake >= hb_next:
@@ -257,7 +275,7 @@ def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
         emu_t.close()
     if child is not None:
         child.close()
-    return summarise(jitter, latency, misses)
+    return summarise(jitter, latency, misses, host)
 
 
 def median_of(runs: list[dict[str, float]]) -> dict[str, float]:

@@ -2,6 +2,10 @@
 another process (python-can's virtual bus is in-process only; SocketCAN is absent on this kernel;
 udp_multicast is not used by this project). Frames: 13 bytes, <u32 id | flags><u8 dlc><8 data>.
 Benchmark plumbing only: 127.0.0.1, one peer, no reconnects.
+
+``send_many`` writes a burst of frames (the emulator's replies to one SYNC) with one ``sendall``:
+one system call and one wake-up of the peer instead of one per frame. The socket stays blocking
+(so ``sendall`` needs no mode switch); receives poll it with ``MSG_DONTWAIT``.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ import select
 import socket
 import struct
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import can
@@ -28,26 +33,29 @@ class LoopbackBus(can.BusABC):  # type: ignore[misc]
                 raise can.CanInitializationError("loopback bus: loopback addresses only")
             sock = socket.create_connection((host, int(port)), timeout=5.0)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.setblocking(False)
+        sock.setblocking(True)
         self._sock = sock
         self._buf = bytearray()
         self.channel_info = f"loopback {channel}"
         super().__init__(channel=channel, **kwargs)
 
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+    @staticmethod
+    def _pack(msg: can.Message) -> bytes:
         cid = msg.arbitration_id | (_EXT if msg.is_extended_id else 0)
         data = bytes(msg.data)
-        self._sock.setblocking(True)
-        try:
-            self._sock.sendall(_FRAME.pack(cid, len(data), data.ljust(8, b"\0")))
-        finally:
-            self._sock.setblocking(False)
+        return _FRAME.pack(cid, len(data), data)  # "8s" pads with zeros
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._sock.sendall(self._pack(msg))
+
+    def send_many(self, msgs: Sequence[can.Message]) -> None:
+        self._sock.sendall(b"".join([self._pack(m) for m in msgs]))
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         deadline = None if timeout is None else time.monotonic() + timeout
         while len(self._buf) < _FRAME.size:
             try:
-                chunk = self._sock.recv(65536)
+                chunk = self._sock.recv(65536, socket.MSG_DONTWAIT)
                 if not chunk:
                     raise can.CanOperationError("loopback bus: peer closed")
                 self._buf += chunk

@@ -1,18 +1,23 @@
 """Run every benchmark of the project in one go; write bench/results.json and bench/results.md.
 
-Usage: .venv/bin/python bench/run_all.py [--only NAME ...] [--extra NAME='ARGS'] [--timeout S]
+Usage: .venv/bin/python bench/run_all.py [--only NAME ...] [--extra NAME='ARGS'] [--timeout S] [--render]
 
 Each benchmark is its own script, run as a subprocess (a fresh interpreter, so one cannot warm
 or slow another) with ``--json FILE``; a script without that option is rerun without it and
 its last JSON object on stdout is taken. Each script reports medians over repeated runs and
 its own baseline measured in the same run; this file only collects them, adds the machine
-(CPU, cores, load average before and after: the machine may be shared) and renders one table.
+(CPU, cores, load average before and after: the machine may be shared) and renders one table,
+each row a median beside its baseline and ``baseline ÷ median``; settings and figures without
+a baseline are listed under it. ``--only`` reruns some benchmarks and keeps the others'
+earlier results (each tagged with its run's time); ``--render`` redraws results.md from
+results.json, also for results saved before a script wrote its own rows.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
+import importlib.util
 import json
 import os
 import platform
@@ -54,6 +59,9 @@ def machine() -> dict[str, Any]:
     }
 
 
+PAIRS = (("ours", "baseline"), ("on", "off"), ("batch", "baseline"))
+
+
 def last_json(text: str) -> Any:
     """The last top-level JSON object printed on stdout."""
     for start in [i for i, ch in enumerate(text) if ch == "{" and (i == 0 or text[i - 1] == "\n")][::-1]:
@@ -86,50 +94,134 @@ def run_one(script: Path, extra: list[str], timeout: float) -> dict[str, Any]:
         return {"status": "ok", "wall_s": wall, "result": result, "stdout": res.stdout[-4000:]}
 
 
+RATIO = (
+    "ratio = baseline ÷ median. Every figure is a cost (time, jitter, latency, misses), so above 1 the "
+    "measured code beats its baseline; where the baseline is a target, above 1 the target is met."
+)
+LOOP_BASELINE = "canopen Network + PDO callback + time.sleep"
+LOOP_LABELS = {
+    "jitter": ("wake-up jitter", "µs"),
+    "latency": ("SYNC→RPDO latency", "µs"),
+    "misses": ("deadline misses", ""),
+}
+# Bookkeeping of a result dict: settings and metadata, never rows of the table.
+SKIP = {"rows", "notes", "stdout", "python", "machine", "runs", "cycles"}
+
+Row = tuple[str, str, str, str]
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
 
 
-PAIRS = (("ours", "baseline"), ("on", "off"), ("batch", "baseline"))
-SKIP = {"rows", "stdout", "python", "machine", "runs", "cycles"}
+def _ratio(base: Any, value: Any) -> str:
+    if isinstance(base, int | float) and isinstance(value, int | float) and value:
+        return _fmt(base / value)
+    return ""
 
 
-def rows_of(result: Any, prefix: str = "", depth: int = 0) -> list[tuple[str, str, str, str]]:
-    """(metric, value, baseline, ratio) rows.
+def _script_rows(name: str, result: dict[str, Any]) -> list[dict[str, Any]] | None:
+    """Rows from the benchmark script's own ``table_rows``: re-renders results saved before the script wrote rows."""
+    script = HERE / BENCHES[name][0]
+    if not script.exists():
+        return None
+    spec = importlib.util.spec_from_file_location(f"_bench_{name}", script)
+    if spec is None or spec.loader is None:
+        return None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    fn = getattr(module, "table_rows", None)
+    if fn is None:
+        return None
+    try:
+        rows: list[dict[str, Any]] = fn(result)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError):
+        return None
+    return rows
 
-    A script's own ``rows`` are used as they are; a dict holding a measured/baseline pair
-    (``ours``/``baseline``, ``on``/``off``) becomes one row per shared leaf, side by side;
-    anything else numeric becomes a row of its own.
-    """
-    if isinstance(result, dict) and isinstance(result.get("rows"), list):
-        out = []
-        for r in result["rows"]:
-            unit = f" {r['unit']}" if r.get("unit") else ""
-            base = f"{r.get('baseline', '')}: {_fmt(r.get('baseline_value'))}{unit}" if "baseline" in r else ""
-            out.append((str(r["metric"]), f"{_fmt(r['value'])}{unit}", base, _fmt(r.get("ratio", ""))))
-        return out
+
+def _explicit(rows: list[dict[str, Any]]) -> list[Row]:
     out = []
-    if isinstance(result, dict) and depth < 5:
-        for ours, base in PAIRS:
-            a, b = result.get(ours), result.get(base)
-            if isinstance(a, dict) and isinstance(b, dict):
-                for k, v in a.items():
-                    w = b.get(k)
-                    if k in SKIP or not isinstance(v, int | float) or not isinstance(w, int | float):
-                        continue
-                    ratio = _fmt(v / w) if w else ""
-                    out.append((f"{prefix}{k}", _fmt(v), f"{base}: {_fmt(w)}", ratio))
-                rest = {k: v for k, v in result.items() if k not in (ours, base)}
-                return out + rows_of(rest, prefix, depth + 1)
-        for k, v in result.items():
-            if k in SKIP:
-                continue
-            out += rows_of(v, f"{prefix}{k} ", depth + 1)
-    elif isinstance(result, int | float) and not isinstance(result, bool):
-        out.append((prefix.strip(), _fmt(result), "", ""))
+    for r in rows:
+        unit = f" {r['unit']}" if r.get("unit") else ""
+        base = f"{r['baseline']}: {_fmt(r.get('baseline_value'))}{unit}" if "baseline" in r else ""
+        ratio = r.get("ratio")
+        out.append((str(r["metric"]), f"{_fmt(r['value'])}{unit}", base, "" if ratio is None else _fmt(ratio)))
     return out
+
+
+def _loop_rows(result: dict[str, Any]) -> list[Row]:
+    """bench_loop.py's ``rates → {ours, baseline}`` medians, one row per shared figure."""
+    out = []
+    for rate, pair in result["rates"].items():
+        ours, base = pair.get("ours", {}), pair.get("baseline", {})
+        for key, v in ours.items():
+            w = base.get(key)
+            if key in SKIP or not isinstance(v, int | float) or not isinstance(w, int | float):
+                continue
+            kind, _, stat = key.partition("_")
+            label, unit = LOOP_LABELS.get(kind, (kind, ""))
+            stat = stat.removesuffix("_us")
+            metric = f"{rate} Hz loop, {label}{' ' + stat if stat else ''}"
+            u = f" {unit}" if unit else ""
+            out.append((metric, f"{_fmt(v)}{u}", f"{LOOP_BASELINE}: {_fmt(w)}{u}", _ratio(w, v)))
+    return out
+
+
+def _paired_rows(result: Any, prefix: str = "", depth: int = 0) -> list[Row]:
+    """Any dict holding a measured/baseline pair (``ours``/``baseline``, ``on``/``off``), side by side."""
+    out: list[Row] = []
+    if not isinstance(result, dict) or depth >= 5:
+        return out
+    for ours, base in PAIRS:
+        a, b = result.get(ours), result.get(base)
+        if isinstance(a, dict) and isinstance(b, dict):
+            for k, v in a.items():
+                w = b.get(k)
+                if k in SKIP or not isinstance(v, int | float) or not isinstance(w, int | float):
+                    continue
+                out.append((f"{prefix}{k}", _fmt(v), f"{base}: {_fmt(w)}", _ratio(w, v)))
+            return out
+    for k, v in result.items():
+        if k not in SKIP:
+            out += _paired_rows(v, f"{prefix}{k} ", depth + 1)
+    return out
+
+
+def _settings(result: dict[str, Any]) -> str:
+    """The top-level scalar settings of a result (duration, repeats, ...): a note, not a row."""
+    items = [f"{k} {_fmt(v)}" for k, v in result.items() if k not in SKIP and isinstance(v, int | float | str)]
+    return ", ".join(items)
+
+
+def rows_of(name: str, result: Any) -> list[Row]:
+    """(metric, value, baseline, ratio) rows; every row has its baseline measured in the same run.
+
+    A script's own ``rows`` are used as they are; otherwise its ``table_rows(result)`` (older
+    results), the loop benchmark's ``rates`` pairs, or any ``ours``/``baseline`` pair found.
+    Numbers without a baseline (settings, counts) are notes, not rows.
+    """
+    if not isinstance(result, dict):
+        return []
+    if isinstance(result.get("rows"), list):
+        return _explicit(result["rows"])
+    if name == "loop" and isinstance(result.get("rates"), dict):
+        return _loop_rows(result)
+    rows = _script_rows(name, result) if name in BENCHES else None
+    if rows is not None:
+        return _explicit(rows)
+    return _paired_rows(result)
+
+
+def notes_of(result: Any) -> list[str]:
+    if not isinstance(result, dict):
+        return []
+    if isinstance(result.get("notes"), list):
+        return [str(n) for n in result["notes"]]
+    settings = _settings(result)
+    return [settings] if settings else []
 
 
 def markdown(report: dict[str, Any]) -> str:
@@ -142,12 +234,21 @@ def markdown(report: dict[str, Any]) -> str:
         "| benchmark | metric | median | baseline (same run) | ratio |",
         "|---|---|---:|---|---:|",
     ]
+    notes = [
+        f"- {name}: from an earlier run, {b['run_utc']}"
+        for name, b in report["benches"].items()
+        if b.get("run_utc", report["started_utc"]) != report["started_utc"]
+    ]
     for name, b in report["benches"].items():
         if b["status"] != "ok":
             lines.append(f"| {name} | {BENCHES[name][1]} | {b['status']} | | |")
             continue
-        for metric, value, base, ratio in rows_of(b["result"]):
+        for metric, value, base, ratio in rows_of(name, b["result"]):
             lines.append(f"| {name} | {metric} | {value} | {base} | {ratio} |")
+        notes += [f"- {name}: {n}" for n in notes_of(b["result"])]
+    lines += ["", RATIO]
+    if notes:
+        lines += ["", "Settings and figures without a baseline:", "", *notes]
     return "\n".join(lines) + "\n"
 
 
@@ -176,6 +277,17 @@ def main(argv: list[str] | None = None) -> int:
         "load_before": os.getloadavg(),
         "benches": {},
     }
+    previous = args.out / "results.json"
+    if args.only and previous.exists():
+        # --only refreshes some benchmarks: the others keep their results, tagged with their own run.
+        try:
+            old = json.loads(previous.read_text())
+            for name, bench in old.get("benches", {}).items():
+                if name in BENCHES and name not in args.only:
+                    bench.setdefault("run_utc", old.get("started_utc", "?"))
+                    report["benches"][name] = bench
+        except (OSError, ValueError, AttributeError) as err:
+            print(f"note: {previous} not merged ({err})", flush=True)
     for name in args.only or list(BENCHES):
         script = HERE / BENCHES[name][0]
         if not script.exists():
@@ -184,8 +296,10 @@ def main(argv: list[str] | None = None) -> int:
             continue
         print(f"{name}: running {script.name} {' '.join(extra.get(name, []))}", flush=True)
         report["benches"][name] = run_one(script, extra.get(name, []), args.timeout)
+        report["benches"][name]["run_utc"] = report["started_utc"]
         print(f"{name}: {report['benches'][name]['status']} in {report['benches'][name]['wall_s']:.0f} s", flush=True)
     report["load_after"] = os.getloadavg()
+    report["ratio_definition"] = RATIO
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(report, indent=2) + "\n")
     md = markdown(report)

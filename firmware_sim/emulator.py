@@ -23,9 +23,11 @@ function of the frames received.
 * Ticks are therefore fixed as soon as the last input change is known, and the emulator
   computes them *ahead*, in idle time (``idle``: slices of ~50 µs between frames, so a frame
   waits at most one slice): after SYNC k up to the nominal next SYNC (arrival + 0x1006 period)
-  plus a lead, and always at least a lead ahead of now (lead = max(h, period/10); when it has
+  plus two leads, and always at least a lead ahead of now (lead = max(h, period/10); when it has
   to wake up for that, it computes three leads ahead), so a late SYNC finds its ticks ready
-  too. A SYNC then only picks tick j; the ticks after j+1, computed with the old input, are
+  too. Two leads, not one: the wake-up for more idle work then falls a lead after the nominal
+  SYNC instead of on it, where it would delay the reply to an on-time SYNC by a slice.
+  A SYNC then only picks tick j; the ticks after j+1, computed with the old input, are
   dropped. If tick j+1 is not computed yet (a SYNC later than the lead, no idle time)
   the SYNC handler integrates the missing ticks itself (``counters.sync_substeps`` counts them).
   Either way the numbers are the same: results depend only on the arrival times of frames,
@@ -85,6 +87,9 @@ from firmware_sim.plant import Plant
 from firmware_sim.ticks import TickIntegrator
 
 _CHUNK_LEADS = 3  # idle work, once woken, runs this many leads ahead of now
+_SYNC_LEADS = 2  # after a SYNC, idle work runs this many leads past the nominal next one
+_F2 = struct.Struct("<ff")
+_TRUTH_TAU = struct.Struct("<fL")
 
 
 @dataclass(frozen=True, slots=True)
@@ -157,6 +162,8 @@ class Emulator:
         self.drive.before_torque_change = self._before_torque_change
         self.motor.before_cut = self._before_torque_change
         self._delayed: list[tuple[float, int, can.Message]] = []
+        # While a SYNC is handled, frames collect here and leave as one burst (Transport.send_many).
+        self._burst: list[can.Message] | None = None
         self._seq = itertools.count()
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -165,10 +172,19 @@ class Emulator:
 
     # ---- output ------------------------------------------------------------------------------------------
     def _transmit(self, msg: can.Message) -> None:
+        if self._burst is not None:
+            self._burst.append(msg)
+            return
         try:
             self.transport.send(msg)
         except TransportError:
             self.counters.tx_errors += 1
+
+    def _send_burst(self, msgs: list[can.Message]) -> None:
+        try:
+            self.transport.send_many(msgs)
+        except TransportError:
+            self.counters.tx_errors += len(msgs)
 
     def _send(self, msg: can.Message, kind: str) -> None:
         if kind == "pdo" and self.faults.active:
@@ -252,7 +268,7 @@ class Emulator:
         """The frontier idle work aims at: a SYNC up to the horizon finds its ticks j and j+1 ready."""
         horizon = now + ahead_of_now
         if self._next_sync_wall is not None:
-            horizon = max(horizon, self._next_sync_wall + self._lead())
+            horizon = max(horizon, self._next_sync_wall + _SYNC_LEADS * self._lead())
         return self._ticks.tick_at(horizon) + 1
 
     def idle(self, budget_s: float = 5e-5) -> int:
@@ -389,6 +405,21 @@ class Emulator:
             self.counters.foreign += 1
 
     def _on_sync(self, data: bytes, now: float) -> None:
+        # The nodes' replies (TPDOs, anything else they send at this SYNC) leave in one burst, then
+        # the ground truth in a second one, so the truth frames add nothing to the TPDOs' latency.
+        self._burst = []
+        try:
+            tau_applied = self._sync_nodes(data, now)
+        finally:
+            burst, self._burst = self._burst, None
+            if burst:
+                self._send_burst(burst)
+        if tau_applied is not None:
+            self._publish_truth(tau_applied)
+
+    def _sync_nodes(self, data: bytes, now: float) -> float | None:
+        """Steps 1-4 of the module docstring; the torque applied over the cycle just ended, or None
+        when the SYNC is not one (or is ignored by fault injection)."""
         ok, counter = decode_sync(data)
         expects_counter = self.drive.store.get_int(Obj.SYNC_COUNTER_OVERFLOW) > 1
         if not ok or (counter is not None) != expects_counter:
@@ -396,10 +427,10 @@ class Emulator:
             for node in self.nodes:
                 node.emcy(EmcyCode.SYNC_LENGTH, ErrorRegister.COMMUNICATION)
             if not ok:
-                return  # DLC >= 2: not a SYNC at all
+                return None  # DLC >= 2: not a SYNC at all
         self.counters.syncs += 1
         if self.faults.sync_ignored(self.counters.syncs):
-            return
+            return None
         if self.lockstep and self.released:
             period_us = self.drive.store.get_int(Obj.COMM_CYCLE_PERIOD) or self.cfg.bus.cycle_period_us
             self.plant.advance(period_us * 1e-6, self.motor, self.drive.demand)
@@ -422,7 +453,7 @@ class Emulator:
                 self._ticks.start(now)
         if not self.lockstep:
             self._next_sync_wall = now + self._period()
-        self._publish_truth(tau_applied)
+        return tau_applied
 
     def _publish_truth(self, tau_applied: float) -> None:
         s = self.plant.state
@@ -432,14 +463,14 @@ class Emulator:
             self.on_truth(sample)
         if self.cfg.emulator.truth_frames:
             base = cob.TRUTH_COB_ID_BASE
-            for i, payload in enumerate(
-                (
-                    struct.pack("<ff", s.theta_p, s.theta_a),
-                    struct.pack("<ff", s.omega_p, s.omega_a),
-                    struct.pack("<fL", tau_applied, sample.sync & 0xFFFFFFFF),
-                )
-            ):
-                self._transmit(can.Message(arbitration_id=base + i, is_extended_id=False, data=payload))
+            payloads = (
+                _F2.pack(s.theta_p, s.theta_a),
+                _F2.pack(s.omega_p, s.omega_a),
+                _TRUTH_TAU.pack(tau_applied, sample.sync & 0xFFFFFFFF),
+            )
+            self._send_burst(
+                [can.Message(arbitration_id=base + i, is_extended_id=False, data=p) for i, p in enumerate(payloads)]
+            )
 
     # ---- diagnostics -------------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:

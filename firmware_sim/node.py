@@ -289,7 +289,10 @@ class Node:
             self._transmit_sync_tpdos(counter, now)
 
     def sample_tpdo(self, rt: PdoRuntime) -> bytes:
-        values = [self.store.get(e.index, e.subindex) for e in rt.pdo_map.entries]
+        getters = rt.getters
+        if getters is None:
+            getters = rt.getters = tuple(self.store.getter(e.index, e.subindex) for e in rt.pdo_map.entries)
+        values = [g() for g in getters]
         return rt.pdo_map.pack([v if isinstance(v, int | float) else 0 for v in values])
 
     def _transmit_sync_tpdos(self, counter: int | None, now: float) -> None:

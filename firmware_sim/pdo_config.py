@@ -11,6 +11,7 @@ Rules enforced on SDO writes (CiA 301 §7.4.8):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +38,7 @@ class PdoRuntime:
     started: bool = False
     last_payload: bytes | None = None
     last_sent: float = field(default=-1e9)
+    getters: tuple[Callable[[], Value], ...] | None = None  # TPDO: one reader per entry, made at first use
 
 
 def _entry_from_value(store: ObjectStore, value: int, receive: bool) -> PdoEntry:

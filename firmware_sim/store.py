@@ -71,6 +71,16 @@ class ObjectStore:
         # An object a lab's own EDS lacks reads as 0 internally (over SDO it is still "does not exist").
         return hook() if hook is not None else self.values.get((index, subindex), 0)
 
+    def getter(self, index: int, subindex: int = 0) -> ReadHook:
+        """A callable reading the object as ``get`` does, with the lookups done once (the TPDO path).
+        Sees the read hook registered at the time of the call; nodes register theirs when built."""
+        key = (index, subindex)
+        hook = self.read_hooks.get(key)
+        if hook is not None:
+            return hook
+        values = self.values
+        return lambda: values.get(key, 0)
+
     def get_int(self, index: int, subindex: int = 0) -> int:
         v = self.get(index, subindex)
         return int(v) if isinstance(v, int | float) else 0

@@ -1,8 +1,8 @@
 """Frame transport: one small interface between CANopen code and any CAN bus.
 
 ``Transport`` is modelled on python-can's ``BusABC`` but keeps only what the
-controller and the emulator need (send, receive with a timeout, close), so a
-lab can slot in anything that moves ``can.Message`` objects. ``CanTransport``
+controller and the emulator need (send, send a burst, receive with a timeout,
+close), so a lab can slot in anything that moves ``can.Message`` objects. ``CanTransport``
 wraps a python-can bus and therefore opens every interface python-can knows
 (socketcan, virtual, pcan, kvaser, ...).
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import threading
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import can
@@ -59,6 +59,20 @@ class Transport(ABC):
         if self._taps:
             self._run_taps(msg, "tx")
 
+    def send_many(self, msgs: Sequence[can.Message]) -> None:
+        """Transmit a burst of frames in order (an emulated node's replies to one SYNC).
+
+        A bus that can write several frames at once does it in one write (``_send_many``);
+        the default sends them one by one. On ``TransportError`` the frames before the failed
+        one may have left; no frame of the burst is offered to the taps then.
+        """
+        if not msgs:
+            return
+        self._send_many(msgs)
+        if self._taps:
+            for msg in msgs:
+                self._run_taps(msg, "tx")
+
     def recv(self, timeout: float) -> can.Message | None:
         """The next received frame, or ``None`` after ``timeout`` seconds (0 = poll)."""
         msg = self._recv(timeout)
@@ -84,6 +98,10 @@ class Transport(ABC):
     @abstractmethod
     def _send(self, msg: can.Message) -> None: ...
 
+    def _send_many(self, msgs: Sequence[can.Message]) -> None:
+        for msg in msgs:
+            self._send(msg)
+
     @abstractmethod
     def _recv(self, timeout: float) -> can.Message | None: ...
 
@@ -92,7 +110,12 @@ class Transport(ABC):
 
 
 class CanTransport(Transport):
-    """A ``Transport`` over an open python-can bus (any interface)."""
+    """A ``Transport`` over an open python-can bus (any interface).
+
+    python-can's ``BusABC`` has no batch send, so a burst is sent frame by frame, unless the
+    bus object has its own ``send_many(msgs)`` (the benchmark's loopback bus does: one socket
+    write per burst).
+    """
 
     def __init__(self, bus: can.BusABC, *, owns_bus: bool = True) -> None:
         super().__init__()
@@ -100,11 +123,24 @@ class CanTransport(Transport):
         self._owns_bus = owns_bus
         # python-can buses are not documented as thread-safe for concurrent send.
         self._send_lock = threading.Lock()
+        batch = getattr(bus, "send_many", None)
+        self._bus_send_many: Callable[[Sequence[can.Message]], None] | None = batch if callable(batch) else None
 
     def _send(self, msg: can.Message) -> None:
         try:
             with self._send_lock:
                 self.bus.send(msg)
+        except (can.CanError, OSError, ValueError) as err:
+            raise TransportError(f"send failed: {err}") from None
+
+    def _send_many(self, msgs: Sequence[can.Message]) -> None:
+        try:
+            with self._send_lock:
+                if self._bus_send_many is not None:
+                    self._bus_send_many(msgs)
+                else:
+                    for msg in msgs:
+                        self.bus.send(msg)
         except (can.CanError, OSError, ValueError) as err:
             raise TransportError(f"send failed: {err}") from None
 

@@ -1,16 +1,19 @@
-"""Helpers shared by the commands: config resolution, overrides, default log paths."""
+"""Helpers shared by the commands: config resolution, overrides, default log paths.
+
+pydantic and the config models are imported inside the helpers: every command module imports
+this one at start-up, and `acrobot-hil --help` should not pay for them.
+"""
 
 from __future__ import annotations
 
 import datetime as _dt
 from pathlib import Path
-from typing import Any
-
-from pydantic import ValidationError
+from typing import TYPE_CHECKING, Any
 
 from acrobot_hil.cli.errors import fail
-from acrobot_hil.config import AcrobotConfig, ConfigError, load_config
-from acrobot_hil.config.loader import format_validation_error
+
+if TYPE_CHECKING:
+    from acrobot_hil.config import AcrobotConfig
 
 DEFAULT_CONFIG = Path("configs/paper.yaml")
 LOG_DIR = Path("logs")
@@ -18,6 +21,8 @@ LOG_DIR = Path("logs")
 
 def resolve_config(path: Path | None) -> AcrobotConfig:
     """The given config, else configs/paper.yaml when run from the repo, else the built-in defaults."""
+    from acrobot_hil.config import AcrobotConfig, ConfigError, load_config
+
     try:
         if path is not None:
             return load_config(path)
@@ -39,6 +44,11 @@ def with_overrides(cfg: AcrobotConfig, overrides: dict[str, Any], source: str = 
     """Re-validate ``cfg`` with nested ``overrides`` so CLI values get the same checks as files."""
     if not overrides:
         return cfg
+    from pydantic import ValidationError
+
+    from acrobot_hil.config import AcrobotConfig
+    from acrobot_hil.config.loader import format_validation_error
+
     try:
         return AcrobotConfig.model_validate(_merge(cfg.model_dump(), overrides))
     except ValidationError as err:

@@ -8,7 +8,6 @@ from typing import Annotated
 import typer
 
 from acrobot_hil.cli.errors import fail
-from acrobot_hil.config import ConfigError, dump_config, load_config
 
 config_app = typer.Typer(help="Validate and show configuration files.", no_args_is_help=True)
 
@@ -18,6 +17,8 @@ FileArg = Annotated[Path, typer.Argument(help="Config file (YAML).")]
 @config_app.command("validate")
 def validate(file: FileArg) -> None:
     """Check a config file and print the resolved config (SI units, defaults filled in)."""
+    from acrobot_hil.config import ConfigError, dump_config, load_config
+
     try:
         cfg = load_config(file)
     except ConfigError as err:
@@ -29,6 +30,8 @@ def validate(file: FileArg) -> None:
 @config_app.command("show")
 def show(file: FileArg) -> None:
     """Print the resolved config as YAML."""
+    from acrobot_hil.config import ConfigError, dump_config, load_config
+
     try:
         cfg = load_config(file)
     except ConfigError as err:

@@ -4,19 +4,21 @@ from __future__ import annotations
 
 import json
 import math
-from concurrent.futures import Executor, ProcessPoolExecutor
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from acrobot_hil.cli.common import resolve_config
+from acrobot_hil.cli.controllers import CONTROLLER_NAMES, check_controllers
 from acrobot_hil.cli.errors import fail
-from acrobot_hil.control import CONTROLLER_KINDS
+
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
 
 
 def roa(
-    controller: Annotated[str, typer.Option(help=f"Controller kind: {', '.join(CONTROLLER_KINDS)}.")] = "kapitza",
+    controller: Annotated[str, typer.Option(help=f"Controller kind: {', '.join(CONTROLLER_NAMES)}.")] = "kapitza",
     config: Annotated[Path | None, typer.Option(help="Config file (default configs/paper.yaml).")] = None,
     grid: Annotated[int, typer.Option(help="Grid points per axis (θ_p in ±90°, θ_a in ±180°).")] = 61,
     duration: Annotated[float, typer.Option(help="Simulated time per case (s).")] = 10.0,
@@ -31,12 +33,12 @@ def roa(
     Runs as chunks on a concurrent.futures executor; the library call
     ``run_roa(..., executor=...)`` accepts any Executor, e.g. Dask's ``Client().get_executor()``.
     """
+    from concurrent.futures import ProcessPoolExecutor
     from dataclasses import replace
 
     from acrobot_hil.roa import RoaGrid, plot_map, roa_settings, run_roa, summary, write_csv
 
-    if controller not in CONTROLLER_KINDS:
-        fail(f"unknown controller {controller!r}; valid kinds: {', '.join(CONTROLLER_KINDS)}")
+    check_controllers([controller])
     if grid < 2 or grid > 1001:
         fail(f"--grid must be between 2 and 1001, got {grid}")
     if not (0.0 < duration <= 3600.0) or not math.isfinite(duration):

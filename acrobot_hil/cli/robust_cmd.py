@@ -11,8 +11,8 @@ from typing import Annotated
 import typer
 
 from acrobot_hil.cli.common import resolve_config
+from acrobot_hil.cli.controllers import check_controllers
 from acrobot_hil.cli.errors import fail
-from acrobot_hil.control import CONTROLLER_KINDS
 
 
 def robust(
@@ -36,9 +36,7 @@ def robust(
     from acrobot_hil.robustness import markdown_table, plot_study, run_study
 
     kinds = controller or ["kapitza", "kapitza-literal", "lqr", "pfl", "lqr-integral"]
-    bad = [k for k in kinds if k not in CONTROLLER_KINDS]
-    if bad:
-        fail(f"unknown controller {bad[0]!r}; valid kinds: {', '.join(CONTROLLER_KINDS)}")
+    check_controllers(kinds)
     if not 1 <= starts <= 1000:
         fail(f"--starts must be between 1 and 1000, got {starts}")
     if not (0.0 < duration <= 600.0) or not math.isfinite(duration):

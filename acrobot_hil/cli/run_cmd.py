@@ -13,9 +13,8 @@ from typing import Annotated, Any
 import typer
 
 from acrobot_hil.cli.common import default_log_path, resolve_config, with_overrides
+from acrobot_hil.cli.controllers import HELP, check_controllers
 from acrobot_hil.cli.errors import fail
-from acrobot_hil.control import CONTROLLER_KINDS
-from acrobot_hil.runtime.service import RunOptions, format_summary, run_service
 
 
 def run(
@@ -26,7 +25,7 @@ def run(
         str | None, typer.Option("--interface", help="python-can interface: socketcan, pcan, kvaser, virtual, ...")
     ] = None,
     iface: Annotated[str | None, typer.Option("--iface", help="CAN channel, e.g. can0 or vcan0.")] = None,
-    controller: Annotated[str | None, typer.Option(help=f"Controller: {'|'.join(CONTROLLER_KINDS)}.")] = None,
+    controller: Annotated[str | None, typer.Option(help=f"Controller: {HELP}.")] = None,
     duration: Annotated[float | None, typer.Option(help="Balance phase length (s).")] = None,
     rate: Annotated[float | None, typer.Option(help="SYNC / control rate (Hz), e.g. 1000 or 500.")] = None,
     out: Annotated[Path | None, typer.Option(help="Output MCAP (default logs/run-<UTC>.mcap).")] = None,
@@ -43,12 +42,13 @@ def run(
     status: Annotated[bool, typer.Option("--status/--no-status", help="Live one-line status.")] = True,
 ) -> None:
     """Boot the drive and encoder, balance the Acrobot, stop safely, and log everything to MCAP."""
+    from acrobot_hil.runtime.service import RunOptions, format_summary, run_service
+
     cfg = resolve_config(config)
     overrides: dict[str, Any] = {}
     runtime: dict[str, Any] = {}
     if controller is not None:
-        if controller not in CONTROLLER_KINDS:
-            fail(f"--controller: unknown controller {controller!r}; choose one of {', '.join(CONTROLLER_KINDS)}")
+        check_controllers([controller])
         overrides["controller"] = {"kind": controller}
     if rate is not None:
         overrides["bus"] = {"cycle_rate": rate}

@@ -9,9 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from acrobot_hil.cli.common import default_log_path, resolve_config, with_overrides
-from acrobot_hil.cli.errors import fail
-from acrobot_hil.control import CONTROLLER_KINDS, make_controller
-from acrobot_hil.sim.run import run_logged_sim, summary_lines
+from acrobot_hil.cli.controllers import HELP, check_controllers
 
 
 def sim(
@@ -20,12 +18,15 @@ def sim(
     ] = None,
     theta_p_deg: Annotated[float | None, typer.Option(help="Initial passive angle (deg).")] = None,
     theta_a_deg: Annotated[float | None, typer.Option(help="Initial active angle (deg).")] = None,
-    controller: Annotated[str | None, typer.Option(help=f"Controller: {'|'.join(CONTROLLER_KINDS)}.")] = None,
+    controller: Annotated[str | None, typer.Option(help=f"Controller: {HELP}.")] = None,
     duration: Annotated[float | None, typer.Option(help="Simulated time (s).")] = None,
     seed: Annotated[int | None, typer.Option(help="Seed for measurement and torque noise.")] = None,
     out: Annotated[Path | None, typer.Option(help="Output MCAP (default logs/sim-<controller>-<UTC>.mcap).")] = None,
 ) -> None:
     """Simulate the Acrobot offline (RK4 plant, sampled controller) and log it to MCAP."""
+    from acrobot_hil.control import make_controller
+    from acrobot_hil.sim.run import run_logged_sim, summary_lines
+
     cfg = resolve_config(config)
     sim_over: dict[str, Any] = {}
     if theta_p_deg is not None or theta_a_deg is not None:
@@ -41,8 +42,7 @@ def sim(
         sim_over["seed"] = seed
     overrides: dict[str, Any] = {"sim": sim_over} if sim_over else {}
     if controller is not None:
-        if controller not in CONTROLLER_KINDS:
-            fail(f"--controller: unknown controller {controller!r}; choose one of {', '.join(CONTROLLER_KINDS)}")
+        check_controllers([controller])
         overrides["controller"] = {"kind": controller}
     cfg = with_overrides(cfg, overrides)
     path = out if out is not None else default_log_path(f"sim-{cfg.controller.kind}")
@@ -64,11 +64,7 @@ def reproduce(
     from acrobot_hil.sim.paper import reproduce as run_cases
 
     kinds = tuple(k.strip() for k in controllers.split(",") if k.strip())
-    unknown = [k for k in kinds if k not in CONTROLLER_KINDS]
-    if unknown or not kinds:
-        fail(
-            f"--controllers: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(CONTROLLER_KINDS)}"
-        )
+    check_controllers(kinds, "--controllers")
     rows = run_cases(resolve_config(config), kinds, out_dir)
     table = markdown_table(rows)
     out_dir.mkdir(parents=True, exist_ok=True)

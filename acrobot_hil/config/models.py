@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
 from acrobot_hil.config.lqr_integral import LqrIntegralGains
+from acrobot_hil.config.mpc import MpcSettings
 
 NonNegFloat = Annotated[float, Field(ge=0.0)]
 
@@ -149,11 +150,12 @@ class PflGains(StrictModel):
 
 
 class ControllerConfig(StrictModel):
-    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral"] = "kapitza"
+    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral", "mpc"] = "kapitza"
     kapitza: KapitzaGains = KapitzaGains()
     lqr: LqrWeights = LqrWeights()
     pfl: PflGains = PflGains()
     lqr_integral: LqrIntegralGains = LqrIntegralGains()
+    mpc: MpcSettings = MpcSettings()
     model: PlantParams | None = Field(
         default=None, description="The controller's model of the plant; None = the plant itself."
     )

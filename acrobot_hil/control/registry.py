@@ -9,6 +9,7 @@ from acrobot_hil.control.batch import BatchController
 from acrobot_hil.control.kapitza import KapitzaController, KapitzaLiteralController
 from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.control.lqr_integral import LqrIntegralController
+from acrobot_hil.control.mpc import MpcController
 from acrobot_hil.control.pfl import PflController
 from acrobot_hil.control.zero import ZeroController
 
@@ -19,6 +20,7 @@ CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "pfl": PflController,
     "none": ZeroController,
     "lqr-integral": LqrIntegralController,
+    "mpc": MpcController,
 }
 CONTROLLER_KINDS: tuple[str, ...] = tuple(CONTROLLERS)
 

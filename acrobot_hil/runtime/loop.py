@@ -116,6 +116,7 @@ class CyclicLoop:
         self.hb_period = bus.heartbeat_producer_ms / 1000.0
         self._hb_msg = heartbeat_message(bus.controller_node_id, NmtState.OPERATIONAL)
         self._frames: list[tuple[can.Message, str]] = []
+        self._t_tpdos_in = -1  # monotonic ns when the last TPDO of this cycle came in; -1 = not all came
         self._t = 0.0
         self.state = JointState(math.nan, math.nan, math.nan, math.nan)
         self.drive_state: State | None = None
@@ -239,6 +240,7 @@ class CyclicLoop:
         else:
             deadline = t_sync + round(self.rt.tpdo_wait * self.period_ns)
         now_s = self._now_s(t_sync)
+        last_in = -1
         while not tpdo.all_fresh():
             left = deadline - time.monotonic_ns()
             if left <= 0:
@@ -246,10 +248,12 @@ class CyclicLoop:
             msg = transport.recv(left / 1e9)
             if msg is None:
                 break
-            if gap_ns and router.handle(msg, self.cycle, now_s):
-                deadline = min(deadline, time.monotonic_ns() + gap_ns)
-            elif not gap_ns:
-                router.handle(msg, self.cycle, now_s)
+            t_in = time.monotonic_ns()
+            if router.handle(msg, self.cycle, now_s):
+                last_in = t_in
+                if gap_ns:
+                    deadline = min(deadline, t_in + gap_ns)
+        self._t_tpdos_in = last_in if tpdo.all_fresh() else -1
 
     def _drain(self, now_s: float) -> None:
         """Frames that arrived since the last cycle closed: heartbeats, EMCY, and late TPDOs (counted, unused)."""
@@ -383,7 +387,8 @@ class CyclicLoop:
 
             latency_ns = t_rpdo - t_sync
             miss = (not self.lockstep) and t_rpdo > deadline + period_ns
-            stats.record(jitter_ns, latency_ns, miss)
+            host_ns = t_rpdo - self._t_tpdos_in if self._t_tpdos_in >= 0 else -1
+            stats.record(jitter_ns, latency_ns, miss, host_ns)
             if miss and stats.consecutive_misses == self.rt.max_consecutive_misses:
                 self.safety.add(
                     SafetyEvent(

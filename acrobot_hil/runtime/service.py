@@ -25,7 +25,9 @@ from acrobot_hil.bus import Transport, TransportError, open_transport
 from acrobot_hil.canopen import CONTROLWORD, Command, NmtCommand, nmt_message, sync_message
 from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.config.mpc import resolve_solve
 from acrobot_hil.control import make_controller
+from acrobot_hil.control.mpc import MpcStats
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 from acrobot_hil.runtime.boot import Booter, BootError
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
@@ -75,6 +77,8 @@ class RunOutcome:
     summary: list[tuple[str, str]] = field(default_factory=list)
     realtime: RealtimeSetup | None = None
     boot_steps: list[str] = field(default_factory=list)
+    recorder: Any = None  # the recorder's final RecorderStats (queued, written, dropped)
+    controller_stats: Any = None  # the controller's own bookkeeping (MpcStats for mpc), None if it keeps none
 
 
 def default_log_path(now: _dt.datetime | None = None) -> Path:
@@ -124,6 +128,17 @@ class Service:
         self.echo = echo or (lambda line: print(line, file=sys.stderr))
         self.lockstep = self._lockstep()
 
+    def controller_config(self) -> AcrobotConfig:
+        """The config the controller is built from: ``mpc.solve: auto`` made concrete for this run.
+
+        A wall-clock loop gets background solves (an inline re-plan holds its cycle for milliseconds,
+        several deadlines at 1 kHz); lockstep has no deadlines and gets inline, deterministic solves."""
+        ctl = self.cfg.controller
+        mpc = resolve_solve(ctl.mpc, wall_clock=not self.lockstep)
+        if mpc is ctl.mpc:
+            return self.cfg
+        return self.cfg.model_copy(update={"controller": ctl.model_copy(update={"mpc": mpc})})
+
     def _lockstep(self) -> bool:
         pacing = self.cfg.runtime.pacing
         if pacing == "auto":
@@ -141,11 +156,15 @@ class Service:
             f"acrobot-hil-{os.getpid()}-{uuid.uuid4().hex[:8]}" if opts.builtin else cfg.bus.channel
         )
         try:
-            controller = make_controller(cfg.controller.kind, cfg)
+            controller = make_controller(cfg.controller.kind, self.controller_config())
         except ValueError as err:
             return RunOutcome(EXIT_USAGE, str(err), None)
         log_path = opts.out or default_log_path()
         with ExitStack() as stack:
+            # Last callback to run: the loop, the bus and the recorder are done with the controller by then.
+            close = getattr(controller, "close", None)
+            if callable(close):
+                stack.callback(close)
             try:
                 transport = open_transport(interface, channel, cfg.bus.bitrate)
             except TransportError as err:
@@ -193,6 +212,8 @@ class Service:
             outcome = self._boot_and_loop(layout, transport, channel, loop, recorder)
             outcome.log_path = log_path
             recorder_stats = recorder.close()
+            outcome.recorder = recorder_stats
+            outcome.controller_stats = getattr(controller, "stats", None)
             outcome.summary = self._summary(outcome, loop, interface, channel, recorder_stats)
         return outcome
 
@@ -241,6 +262,7 @@ class Service:
             booter.heartbeat.stop()  # the loop sends the controller's heartbeat from here on
             if opts.stop.requested:  # a signal during boot: nothing ran yet, switch off and leave
                 booter.safe_off()
+                loop.flush_frames(0.0)
                 safety("signal", opts.stop.reason or "stop requested")
                 return RunOutcome(EXIT_OK, None, None, boot_steps=boot.steps)
             # Lockstep has no deadlines to keep: real-time priority there would only take CPU from others.
@@ -258,6 +280,8 @@ class Service:
                 result = loop.run()
             except BaseException as err:
                 problems = emergency_off(cfg, layout, transport)
+                with suppress(Exception):  # the emergency-off frames belong in the log, if it still works
+                    loop.flush_frames(loop.cycle * loop.period)
                 kind = "signal" if isinstance(err, KeyboardInterrupt) else "exception"
                 reason = f"{type(err).__name__}: {err}"
                 safety(kind, reason, loop.cycle)
@@ -272,6 +296,9 @@ class Service:
                 sys.setswitchinterval(old_switch)
                 rt.restore()
             _pre_operational(layout, transport)
+            # The closing NMT frames went through the tap after the last cycle's records: log them
+            # too, before the recorder closes.
+            loop.flush_frames(loop.cycle * loop.period)
             if result.trip is not None and result.stop_reason == result.trip.kind:
                 code, message = EXIT_SAFETY, f"safety stop: {result.trip.line()}"
             else:
@@ -301,11 +328,13 @@ class Service:
                 ("stop", r.stop_reason + (f" — {r.trip.reason}" if r.trip is not None else "")),
                 ("wake-up jitter", us(s.jitter) if not self.lockstep else "n/a (lockstep)"),
                 ("SYNC→RPDO", us(s.latency)),
+                ("last TPDO→RPDO", us(s.host) if s.host is not None else "n/a"),
                 ("deadline misses", str(s.misses)),
                 ("TPDOs missing", ", ".join(f"{k} {v}" for k, v in r.missing_tpdos.items())),
                 ("TPDOs late", ", ".join(f"{k} {v}" for k, v in r.late_tpdos.items())),
                 ("bad frames", str(r.bad_frames)),
                 ("torque", f"peak {r.peak_torque:.1f} N·m, clamped {r.clamped_cycles} cycles"),
+                *_solver_rows(outcome.controller_stats),
                 ("final drive state", r.final_drive_state),
                 ("safety events", ", ".join(f"{k} {v}" for k, v in sorted(_count(r.events).items())) or "none"),
             ]
@@ -318,6 +347,15 @@ class Service:
         if outcome.log_path is not None:
             rows.append(("log", str(outcome.log_path)))
         return rows
+
+
+def _solver_rows(stats: Any) -> list[tuple[str, str]]:
+    if not isinstance(stats, MpcStats):
+        return []
+    times = sorted(stats.solve_times)
+    median = f", median {times[len(times) // 2] * 1e3:.1f} ms, max {stats.solve_time_max * 1e3:.1f} ms" if times else ""
+    where = "background" if stats.background else "inline"
+    return [("mpc solves", f"{stats.solves} ({where}), {stats.failed} failed, {stats.skipped} skipped{median}")]
 
 
 def _count(events: list[Any]) -> dict[str, int]:

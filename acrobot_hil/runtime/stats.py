@@ -27,17 +27,21 @@ class TimingSummary:
     jitter: Percentiles  # s: wake-up time minus deadline
     latency: Percentiles  # s: SYNC sent → RPDO sent
     misses: int  # cycles whose RPDO left after the next deadline
+    host: Percentiles | None = None  # s: last TPDO received → RPDO sent, cycles that got all their TPDOs
 
     def lines(self) -> list[str]:
         def us(p: Percentiles) -> str:
             return f"p50 {p.p50 * 1e6:8.1f} µs  p99 {p.p99 * 1e6:8.1f} µs  max {p.max * 1e6:8.1f} µs"
 
-        return [
+        out = [
             f"cycles           {self.cycles}",
             f"wake-up jitter   {us(self.jitter)}",
             f"SYNC→RPDO        {us(self.latency)}",
-            f"deadline misses  {self.misses}",
         ]
+        if self.host is not None:
+            out.append(f"TPDO→RPDO        {us(self.host)}")
+        out.append(f"deadline misses  {self.misses}")
+        return out
 
 
 class CycleStats:
@@ -48,19 +52,24 @@ class CycleStats:
         self._jitter = np.zeros(capacity, dtype=np.int64)
         self._latency = np.zeros(capacity, dtype=np.int64)
         self._miss = np.zeros(capacity, dtype=np.bool_)
+        self._host = np.full(capacity, -1, dtype=np.int64)
         self.n = 0
         self.misses = 0
         self.consecutive_misses = 0
 
-    def record(self, jitter_ns: int, latency_ns: int, miss: bool) -> None:
+    def record(self, jitter_ns: int, latency_ns: int, miss: bool, host_ns: int = -1) -> None:
+        """One cycle. ``host_ns``: last TPDO received → RPDO sent (the controller host's own share of
+        the latency); -1 when the cycle did not get all its TPDOs."""
         i = self.n
         if i == self._jitter.size:
             self._jitter = np.concatenate([self._jitter, np.zeros_like(self._jitter)])
             self._latency = np.concatenate([self._latency, np.zeros_like(self._latency)])
             self._miss = np.concatenate([self._miss, np.zeros_like(self._miss)])
+            self._host = np.concatenate([self._host, np.full_like(self._host, -1)])
         self._jitter[i] = jitter_ns
         self._latency[i] = latency_ns
         self._miss[i] = miss
+        self._host[i] = host_ns
         self.n = i + 1
         if miss:
             self.misses += 1
@@ -74,10 +83,20 @@ class CycleStats:
     def latency_s(self) -> np.ndarray:
         return self._latency[: self.n] / 1e9
 
+    def host_s(self) -> np.ndarray:
+        """Last TPDO in → RPDO out per cycle (s); NaN where the cycle lacked a TPDO."""
+        host = self._host[: self.n]
+        return np.where(host >= 0, host / 1e9, np.nan)
+
     def miss_flags(self) -> np.ndarray:
         return self._miss[: self.n].copy()
 
     def summary(self) -> TimingSummary:
+        host = self.host_s()
         return TimingSummary(
-            self.n, Percentiles.of(self.jitter_s()), Percentiles.of(self.latency_s()), int(self.misses)
+            self.n,
+            Percentiles.of(self.jitter_s()),
+            Percentiles.of(self.latency_s()),
+            int(self.misses),
+            Percentiles.of(host[~np.isnan(host)]),
         )

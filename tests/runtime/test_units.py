@@ -64,6 +64,20 @@ def test_cycle_stats_percentiles_and_growth() -> None:
     assert "deadline misses  3" in "\n".join(s.lines())
 
 
+def test_cycle_stats_host_share_skips_cycles_without_tpdos() -> None:
+    st = CycleStats(16)
+    for i in range(40):  # grows past its capacity: the host column must grow with the others
+        st.record(0, 10_000, False, -1 if i % 10 == 3 else 1000 * (i + 1))
+    host = st.host_s()
+    assert host.size == 40 and int(np.isnan(host).sum()) == 4
+    assert np.isnan(host[3]) and host[4] == pytest.approx(5e-6)
+    s = st.summary()
+    assert s.host is not None
+    assert s.host.max == pytest.approx(40e-6)
+    assert s.host.p50 == pytest.approx(float(np.nanpercentile(host, 50)))
+    assert any(line.startswith("TPDO→RPDO") for line in s.lines())
+
+
 def test_sleep_until_is_absolute() -> None:
     start = time.monotonic_ns()
     deadline = start + 3_000_000

@@ -1,0 +1,63 @@
+"""Config of the nonlinear model-predictive balance controller (``kind: mpc``)."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
+
+NonNegFloat = Annotated[float, Field(ge=0.0)]
+
+
+# models.py imports this module, so it cannot import models.StrictModel back; same settings.
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+
+
+class MpcSettings(_Strict):
+    """Horizon, weights and observer of the MPC, plus how its solves are scheduled.
+
+    The cost is Σ h·[(x−x_eq)ᵀ Q (x−x_eq) + r (τ_a−τ_eq)²] + terminal (x_N−x_eq)ᵀ P (x_N−x_eq),
+    with P from the continuous Riccati equation of the same Q, r at upright, and x_eq the
+    equilibrium that holds the estimated disturbance (θ_a = 0, the whole Acrobot leaning).
+    """
+
+    horizon_steps: PositiveInt = Field(default=30, description="Shooting intervals in the horizon.")
+    step: PositiveFloat = Field(
+        default=0.05, description="Interval length (s); also the re-planning period (the plan's input is held)."
+    )
+    rk4_substeps: PositiveInt = Field(default=2, description="RK4 steps per interval in the prediction model.")
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (10.0, 1.0, 0.1, 0.1)
+    r: PositiveFloat = Field(default=1e-4, description="Weight on τ_a (1/(N·m)² s).")
+    sqp_iterations: PositiveInt = Field(
+        default=1, description="SQP iterations per re-plan; 1 = real-time iteration from the shifted last plan."
+    )
+    observer_gain: PositiveFloat = Field(
+        default=20.0,
+        description="Momentum-observer bandwidth (1/s): the disturbance estimate's time constant is 1/gain.",
+    )
+    # Past π/2 the leaning equilibrium is no longer "above" the base; the clamp would also fold back.
+    max_lean: float = Field(
+        default=0.5,
+        gt=0.0,
+        lt=math.pi / 2,
+        description="Largest lean (rad) of the equilibrium the plan aims for under a disturbance.",
+    )
+    torque_limit: PositiveFloat | None = Field(
+        default=150.0, description="|τ_a| bound inside the optimisation (N·m); None = limits.torque."
+    )
+    solve: Literal["auto", "inline", "background"] = Field(
+        default="auto",
+        description="Where re-plans are solved. inline: in the control call, deterministic (simulation, lockstep, "
+        "sweeps). background: in a worker thread, so a wall-clock loop never waits for the optimiser; each plan is "
+        "applied from the time its state was measured. auto: background in the service's wall-clock loop, inline "
+        "everywhere else (resolved by the service when it builds the controller).",
+    )
+
+
+def resolve_solve(settings: MpcSettings, wall_clock: bool) -> MpcSettings:
+    """``settings`` with ``solve: auto`` made concrete for a run that is (or is not) paced by the wall clock."""
+    if settings.solve != "auto":
+        return settings
+    return settings.model_copy(update={"solve": "background" if wall_clock else "inline"})

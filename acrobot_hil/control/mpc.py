@@ -1,0 +1,205 @@
+"""Nonlinear MPC with a disturbance observer: balance that survives the paper's Fig. 4 push.
+
+Why a linear law cannot hold the push (see ``lqr_integral``): a steady 5 N at the tip needs
+the centre of mass 4.2 cm on the other side of the base, and near upright one radian of θ_a
+moves the CoM only about 4 cm at fixed angular momentum. The recovery therefore swings θ_a by
+well over a radian, where the upright linearisation no longer describes the plant. This
+controller plans on the full nonlinear model instead:
+
+* a generalised-momentum observer (``observer.py``) estimates the unknown force d̂ from the
+  joint state every control period; it knows nothing of the push's timing or size;
+* every ``mpc.step`` seconds a horizon of ``horizon_steps`` intervals is re-planned
+  (``mpc_problem.py``) with d̂ held constant, aiming at the leaning equilibrium that holds it;
+* between re-plans the plan's input for the current interval is applied (zero-order hold).
+
+With ``mpc.solve: background`` the solve runs in a worker thread (CasADi releases the GIL), and
+each plan is applied on the time axis of the state it started from, so a wall-clock loop never
+waits for the optimiser. Inline solves are deterministic, which simulation, the region-of-
+attraction sweep and lockstep runs on the bus rely on. ``auto`` (the default) is inline here;
+the service turns it into background for its wall-clock loop (``config.mpc.resolve_solve``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control.batch import BatchController, wrap, wrap_array
+from acrobot_hil.control.mpc_problem import NX, MpcProblem, Plan, shifted
+from acrobot_hil.control.observer import MomentumObserver
+from acrobot_hil.dynamics import AcrobotModel, JointState
+
+_EPS_T = 1e-9
+
+
+@dataclass
+class MpcStats:
+    """Solver bookkeeping, so a run can say how the optimiser kept up."""
+
+    background: bool = False  # solved in the worker thread (mpc.solve: background)
+    solves: int = 0
+    failed: int = 0  # non-finite result; the previous plan was kept
+    skipped: int = 0  # background: a re-plan instant came while the last solve was still running
+    solve_time_max: float = 0.0
+    solve_times: list[float] = field(default_factory=list)
+
+
+@dataclass
+class _Track:
+    """One run's plan and schedule (the batch path keeps one per case)."""
+
+    plan: Plan | None = None
+    plan_t: float = 0.0
+
+
+class MpcController(BatchController):
+    """``kind: mpc``. Stateful (observer, plans): ``reset()`` between runs."""
+
+    name = "mpc"
+
+    def __init__(self, cfg: AcrobotConfig) -> None:
+        s = cfg.controller.mpc
+        self.settings = s
+        self.model = AcrobotModel.from_params(cfg.controller_model)
+        limit = cfg.limits.torque if s.torque_limit is None else min(s.torque_limit, cfg.limits.torque)
+        self.problem = MpcProblem(self.model, s, limit)
+        self.observer = MomentumObserver(self.model, s.observer_gain)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mpc") if s.solve == "background" else None
+        self._future: Future[tuple[Plan, float, float]] | None = None
+        self.stats = MpcStats()
+        self.reset()
+
+    # -- shared -------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        if self._future is not None:
+            self._future.result()
+            self._future = None
+        self.observer.reset()
+        self.stats = MpcStats(background=self._pool is not None)
+        self._track = _Track()
+        self._tracks: list[_Track] = []
+        self._next_plan: float | None = None
+        self.last_disturbance: tuple[float, float] = (0.0, 0.0)
+
+    def _due(self, t: float) -> bool:
+        if self._next_plan is None:
+            self._next_plan = t
+        if t + _EPS_T < self._next_plan:
+            return False
+        while self._next_plan <= t + _EPS_T:
+            self._next_plan += self.settings.step
+        return True
+
+    def _input(self, track: _Track, t: float) -> float:
+        if track.plan is None:
+            return 0.0
+        k = int((t - track.plan_t) / self.settings.step + _EPS_T)
+        return float(track.plan.inputs[min(max(k, 0), self.problem.n - 1)])
+
+    def _warm(self, track: _Track, x0: NDArray[np.float64], t: float) -> Plan | None:
+        plan = track.plan
+        if plan is None or not plan.ok:
+            return None
+        # Start from the old plan at the interval we are now in; if the state has jumped by a
+        # wrap (a full turn read back into [−π, π)), the old plan is on another branch: drop it.
+        k = int((t - track.plan_t) / self.settings.step + _EPS_T)
+        warm = plan
+        for _ in range(min(max(k, 0), self.problem.n)):
+            warm = shifted(warm)
+        if np.any(np.abs(warm.states[:2, 0] - x0[:2]) > math.pi):
+            return None
+        return warm
+
+    def _solve(self, x0: NDArray[np.float64], d: tuple[float, float], warm: Plan | None) -> tuple[Plan, float]:
+        t0 = time.perf_counter()
+        plan = self.problem.solve(x0, d, self.settings.max_lean, warm)
+        return plan, time.perf_counter() - t0
+
+    def _record(self, plan: Plan, elapsed: float) -> None:
+        self.stats.solves += 1
+        self.stats.solve_time_max = max(self.stats.solve_time_max, elapsed)
+        if len(self.stats.solve_times) < 100_000:
+            self.stats.solve_times.append(elapsed)
+        if not plan.ok:
+            self.stats.failed += 1
+
+    # -- one run ------------------------------------------------------------------------------
+
+    def torque(self, state: JointState, t: float) -> float:
+        s = JointState(wrap(state.theta_p), wrap(state.theta_a), float(state.omega_p), float(state.omega_a))
+        d_p, d_a = self.observer.update(s, t, xp=math)
+        self.last_disturbance = (float(d_p), float(d_a))
+        if self._pool is not None:
+            self._collect()
+        if self._due(t):
+            x0 = np.array(s, dtype=float)
+            warm = self._warm(self._track, x0, t)
+            if self._pool is None:
+                plan, elapsed = self._solve(x0, self.last_disturbance, warm)
+                self._adopt(self._track, plan, t, elapsed)
+            elif self._future is None:
+                self._future = self._pool.submit(self._solve_at, x0, self.last_disturbance, warm, t)
+            else:
+                self.stats.skipped += 1
+        u = self._input(self._track, t)
+        self.observer.applied(u)
+        return u
+
+    def _solve_at(
+        self, x0: NDArray[np.float64], d: tuple[float, float], warm: Plan | None, t: float
+    ) -> tuple[Plan, float, float]:
+        plan, elapsed = self._solve(x0, d, warm)
+        return plan, t, elapsed
+
+    def _collect(self) -> None:
+        if self._future is not None and self._future.done():
+            plan, t_plan, elapsed = self._future.result()
+            self._future = None
+            self._adopt(self._track, plan, t_plan, elapsed)
+
+    def _adopt(self, track: _Track, plan: Plan, t_plan: float, elapsed: float) -> None:
+        self._record(plan, elapsed)
+        if plan.ok:
+            track.plan, track.plan_t = plan, t_plan
+
+    def close(self) -> None:
+        """Stop the background worker (if any); the controller stays usable inline."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+            self._future = None
+
+    # -- a batch of runs (simulation only: always inline) ---------------------------------------
+
+    def torque_batch(self, state: JointState, t: float) -> NDArray[np.float64]:
+        tp = wrap_array(state.theta_p)
+        ta = wrap_array(state.theta_a)
+        wp = np.asarray(state.omega_p, dtype=float)
+        wa = np.asarray(state.omega_a, dtype=float)
+        n = tp.shape[0]
+        if len(self._tracks) != n:
+            self._tracks = [_Track() for _ in range(n)]
+        s = JointState(tp, ta, wp, wa)
+        d_p, d_a = self.observer.update(s, t, xp=np)
+        d_p = np.broadcast_to(np.asarray(d_p, dtype=float), (n,))
+        d_a = np.broadcast_to(np.asarray(d_a, dtype=float), (n,))
+        finite = np.isfinite(tp) & np.isfinite(ta) & np.isfinite(wp) & np.isfinite(wa) & np.isfinite(d_p)
+        if self._due(t):
+            for i in np.flatnonzero(finite):
+                x0 = np.array([tp[i], ta[i], wp[i], wa[i]])
+                track = self._tracks[i]
+                plan, elapsed = self._solve(x0, (float(d_p[i]), float(d_a[i])), self._warm(track, x0, t))
+                self._adopt(track, plan, t, elapsed)
+        u = np.array([self._input(tr, t) if ok else 0.0 for tr, ok in zip(self._tracks, finite, strict=True)])
+        self.observer.applied(u)
+        return u
+
+
+__all__ = ["NX", "MpcController", "MpcStats"]
