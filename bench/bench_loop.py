@@ -33,6 +33,7 @@ import tempfile
 import threading
 import time
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -59,22 +60,36 @@ can.interfaces.BACKENDS["loopback"] = ("loopback_bus", "LoopbackBus")
 can.util.VALID_INTERFACES = frozenset(can.util.VALID_INTERFACES | {"loopback"})  # type: ignore[attr-defined]
 
 
-class EmulatorProcess:
-    """The emulator in a child process, reachable over one loopback TCP connection."""
+@dataclass(frozen=True)
+class Plumbing:
+    """How the two processes are connected and placed: the socket kind, and the CPUs the loop
+    and the emulator are pinned to (None: wherever the kernel puts them)."""
 
-    def __init__(self, rate: float, duration: float, realtime: bool, truth_frames: bool = True) -> None:
+    socket: str = "unix"
+    loop_cpu: int | None = None
+    emulator_cpu: int | None = None
+
+
+class EmulatorProcess:
+    """The emulator in a child process, reachable over one local socket connection."""
+
+    def __init__(self, cfg: AcrobotConfig, plumbing: Plumbing) -> None:
+        rate, duration = cfg.bus.cycle_rate, cfg.runtime.duration
         cmd = [sys.executable, __file__, "--serve-emulator", "--rates", str(rate), "--duration", str(duration)]
-        if not realtime:
+        cmd += ["--socket", plumbing.socket]
+        if plumbing.emulator_cpu is not None:
+            cmd += ["--cpus", f",{plumbing.emulator_cpu}"]
+        if not cfg.runtime.scheduling.realtime:
             cmd.append("--no-realtime")
-        if not truth_frames:
+        if not cfg.emulator.truth_frames:
             cmd.append("--no-truth-frames")
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         assert self.proc.stdout is not None
         line = self.proc.stdout.readline()
-        if not line.startswith("port "):
+        if not line.startswith("channel "):
             self.proc.kill()
             raise SystemExit(f"emulator process did not start: {line!r}")
-        self.channel = f"127.0.0.1:{int(line.split()[1])}"
+        self.channel = line.split()[1]
 
     def close(self) -> None:
         try:
@@ -84,12 +99,13 @@ class EmulatorProcess:
             self.proc.wait(timeout=5)
 
 
-def serve_emulator(rate: float, duration: float, realtime: bool, truth_frames: bool) -> int:
+def serve_emulator(
+    rate: float, duration: float, realtime: bool, truth_frames: bool, socket_kind: str, cpu: int | None
+) -> int:
     """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit)."""
     import os
-    import socket
 
-    from loopback_bus import LoopbackBus
+    from loopback_bus import LoopbackBus, listen
 
     from acrobot_hil.bus import CanTransport
     from firmware_sim.emulator import Emulator
@@ -97,11 +113,11 @@ def serve_emulator(rate: float, duration: float, realtime: bool, truth_frames: b
     if realtime:
         with contextlib.suppress(OSError):
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(70))
+    if cpu is not None:  # before emu.start(): the emulator thread inherits it
+        os.sched_setaffinity(0, {cpu})
     cfg = bench_config(rate, duration, realtime, truth_frames=truth_frames)
-    server = socket.socket()
-    server.bind(("127.0.0.1", 0))
-    server.listen(1)
-    print(f"port {server.getsockname()[1]}", flush=True)
+    server, channel = listen(socket_kind)
+    print(f"channel {channel}", flush=True)
     server.settimeout(30)
     conn, _ = server.accept()
     emu = Emulator(cfg, CanTransport(LoopbackBus(channel="peer", sock=conn)))
@@ -160,14 +176,12 @@ def summarise(jitter: np.ndarray, latency: np.ndarray, misses: int, host: np.nda
     }
 
 
-def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool) -> dict[str, float]:
+def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool, plumbing: Plumbing) -> dict[str, float]:
     path = out_dir / f"ours-{uuid.uuid4().hex[:6]}.mcap"
     child = None
     opts = RunOptions(out=path, show_status=False)
     if separate:
-        child = EmulatorProcess(
-            cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime, cfg.emulator.truth_frames
-        )
+        child = EmulatorProcess(cfg, plumbing)
         opts = RunOptions(out=path, show_status=False, interface="loopback", channel=child.channel)
     try:
         out = run_service(cfg, opts, echo=lambda _l: None)
@@ -184,14 +198,12 @@ def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool) -> dict[str, flo
     return summarise(st.jitter_s()[:n], st.latency_s()[:n], int(st.miss_flags()[:n].sum()), st.host_s()[:n])
 
 
-def run_baseline(cfg: AcrobotConfig, separate: bool) -> dict[str, float]:
+def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict[str, float]:
     """The obvious loop: canopen Network, PDO callback, time.sleep pacing."""
     child: EmulatorProcess | None = None
     emu: Any = None
     if separate:
-        child = EmulatorProcess(
-            cfg.bus.cycle_rate, cfg.runtime.duration, cfg.runtime.scheduling.realtime, cfg.emulator.truth_frames
-        )
+        child = EmulatorProcess(cfg, plumbing)
         channel = child.channel
         bus = can.Bus(interface="loopback", channel=channel)
     else:
@@ -292,10 +304,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--emulator", choices=("process", "thread"), default="process", help="where the emulator runs")
     ap.add_argument("--no-log-frames", action="store_true", help="our loop without /can/frames logging")
     ap.add_argument("--no-truth-frames", action="store_true", help="emulator without its debug ground-truth frames")
+    ap.add_argument(
+        "--socket", choices=("unix", "tcp"), default="unix", help="process plumbing: Unix-domain (default) or TCP"
+    )
+    ap.add_argument(
+        "--cpus", default="", metavar="LOOP,EMULATOR", help="pin the loop and the emulator process, e.g. 0,1"
+    )
     ap.add_argument("--serve-emulator", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    loop_cpu, _, emu_cpu = args.cpus.partition(",")
+    plumbing = Plumbing(args.socket, int(loop_cpu) if loop_cpu else None, int(emu_cpu) if emu_cpu else None)
     if args.serve_emulator:
-        return serve_emulator(float(args.rates), args.duration, not args.no_realtime, not args.no_truth_frames)
+        return serve_emulator(
+            float(args.rates),
+            args.duration,
+            not args.no_realtime,
+            not args.no_truth_frames,
+            plumbing.socket,
+            plumbing.emulator_cpu,
+        )
     separate = args.emulator == "process"
     results: dict[str, Any] = {
         "duration_s": args.duration,
@@ -303,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         "emulator": args.emulator,
         "log_frames": not args.no_log_frames,
         "truth_frames": not args.no_truth_frames,
+        "socket": plumbing.socket,
+        "cpus": args.cpus or "unpinned",
         "rates": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
@@ -310,12 +339,14 @@ def main(argv: list[str] | None = None) -> int:
             cfg = bench_config(
                 rate, args.duration, not args.no_realtime, not args.no_log_frames, not args.no_truth_frames
             )
+            if plumbing.loop_cpu is not None:
+                cfg = with_overrides(cfg, {"runtime": {"scheduling": {"cpu": plumbing.loop_cpu}}})
             ours, base = [], []
             for _ in range(args.repeats):  # interleaved, so both see the same machine load
-                ours.append(run_ours(cfg, Path(tmp), separate))
-                base.append(run_baseline(cfg, separate))
+                ours.append(run_ours(cfg, Path(tmp), separate, plumbing))
+                base.append(run_baseline(cfg, separate, plumbing))
             results["rates"][str(int(rate))] = {"ours": median_of(ours), "baseline": median_of(base)}
-    where = "separate process, loopback TCP" if separate else "in-process thread, virtual bus"
+    where = f"separate process, {plumbing.socket} socket" if separate else "in-process thread, virtual bus"
     print(f"loop benchmark: {args.duration:g} s per run, median of {args.repeats} repeats (emulator: {where})")
     cols = ("jit p50", "jit p99", "jit max", "lat p50", "lat p99", "lat max")
     print(f"{'rate':>6} {'loop':<9} " + " ".join(f"{c:>8}" for c in cols) + f" {'misses':>7}")

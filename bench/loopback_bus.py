@@ -1,7 +1,12 @@
-"""A python-can bus over one loopback TCP connection, so the benchmark can run the emulator in
+"""A python-can bus over one local stream socket, so the benchmark can run the emulator in
 another process (python-can's virtual bus is in-process only; SocketCAN is absent on this kernel;
 udp_multicast is not used by this project). Frames: 13 bytes, <u32 id | flags><u8 dlc><8 data>.
-Benchmark plumbing only: 127.0.0.1, one peer, no reconnects.
+Benchmark plumbing only: one peer, no reconnects, and local sockets only:
+
+* ``unix:NAME``: a Unix-domain socket in the abstract namespace (the default of bench_loop.py). It
+  is the closer stand-in for SocketCAN's vcan, a frame copy inside the kernel with no network
+  stack, and costs less per frame than TCP;
+* ``127.0.0.1:PORT``: loopback TCP (``TCP_NODELAY``), kept for comparison.
 
 ``send_many`` writes a burst of frames (the emulator's replies to one SYNC) with one ``sendall``:
 one system call and one wake-up of the peer instead of one per frame. The socket stays blocking
@@ -10,10 +15,12 @@ one system call and one wake-up of the peer instead of one per frame. The socket
 
 from __future__ import annotations
 
+import os
 import select
 import socket
 import struct
 import time
+import uuid
 from collections.abc import Sequence
 from typing import Any
 
@@ -23,16 +30,41 @@ _FRAME = struct.Struct("<IB8s")
 _EXT = 1 << 31
 
 
+def connect(channel: str) -> socket.socket:
+    if channel.startswith("unix:"):
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        sock.settimeout(5.0)
+        sock.connect("\0" + channel.removeprefix("unix:"))
+        return sock
+    host, _, port = channel.rpartition(":")
+    if host not in ("127.0.0.1", "localhost"):
+        raise can.CanInitializationError("loopback bus: unix:NAME or a loopback address only")
+    return socket.create_connection((host, int(port)), timeout=5.0)
+
+
+def listen(kind: str) -> tuple[socket.socket, str]:
+    """A listening socket of ``kind`` ("unix" or "tcp") and the channel a peer connects to."""
+    if kind == "unix":
+        name = f"acrobot-bench-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        server.bind("\0" + name)
+        channel = f"unix:{name}"
+    else:
+        server = socket.socket()
+        server.bind(("127.0.0.1", 0))
+        channel = f"127.0.0.1:{server.getsockname()[1]}"
+    server.listen(1)
+    return server, channel
+
+
 class LoopbackBus(can.BusABC):  # type: ignore[misc]
-    """``channel`` = "127.0.0.1:PORT" to connect, or an already connected socket via ``sock``."""
+    """``channel`` = "unix:NAME" or "127.0.0.1:PORT" to connect, or an already connected socket via ``sock``."""
 
     def __init__(self, channel: Any = None, sock: socket.socket | None = None, **kwargs: Any) -> None:
         if sock is None:
-            host, _, port = str(channel).rpartition(":")
-            if host not in ("127.0.0.1", "localhost"):
-                raise can.CanInitializationError("loopback bus: loopback addresses only")
-            sock = socket.create_connection((host, int(port)), timeout=5.0)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            sock = connect(str(channel))
+        if sock.family != socket.AF_UNIX:
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sock.setblocking(True)
         self._sock = sock
         self._buf = bytearray()

@@ -269,9 +269,12 @@ class Node:
             self._apply_rpdo(rt, values)
 
     def _apply_rpdo(self, rt: PdoRuntime, values: tuple[int | float | bool, ...]) -> None:
-        for entry, value in zip(rt.pdo_map.entries, values, strict=True):
+        variables = rt.variables
+        if variables is None:  # the mapping's OD entries, looked up once per mapping (every SYNC uses them)
+            variables = rt.variables = tuple(self.store.variable(e.index, e.subindex) for e in rt.pdo_map.entries)
+        for entry, var, value in zip(rt.pdo_map.entries, variables, values, strict=True):
             try:
-                self.store.write_value(entry.index, entry.subindex, value)
+                self.store.write_value(entry.index, entry.subindex, value, var)
             except SdoRefusedError:
                 self.counters.malformed += 1  # out-of-range value in a PDO: no abort channel, count it
 

@@ -39,6 +39,7 @@ class PdoRuntime:
     last_payload: bytes | None = None
     last_sent: float = field(default=-1e9)
     getters: tuple[Callable[[], Value], ...] | None = None  # TPDO: one reader per entry, made at first use
+    variables: tuple[Any, ...] | None = None  # RPDO: the mapped ODVariables, looked up at first use
 
 
 def _entry_from_value(store: ObjectStore, value: int, receive: bool) -> PdoEntry:

@@ -16,10 +16,13 @@ file, the recorded ``limits`` and ``audit`` sections must match it (that is a
 check too) and the file's values are the ones applied.
 
 Drive faults are read from statusword bit 3 (CiA-402 "Fault"), plus
-``drive_fault`` safety events. EMCY frames are CAN frames with a standard
-COB-ID in 0x081–0x0FF (any EMCY, error reset included, means a fault was
-signalled), a non-null non-zero ``emcy_code`` in ``/drive/status``, or ``emcy``
-safety events.
+``drive_fault`` safety events. The EMCY check fails on a fault signal: a CAN
+frame with a standard COB-ID in 0x081–0x0FF and a non-zero error code, or whose
+code cannot be read (not 8 bytes, or no ``data`` logged); a change of
+``/drive/status`` ``emcy_code`` to a new non-zero code that no logged frame
+explains; or an ``emcy`` safety event. Code 0x0000 ("error reset / no error",
+sent when a fault has been cleared) is information and is only counted (see
+``acrobot_hil.audit.emcy``).
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from acrobot_hil.audit.emcy import Trip
+from acrobot_hil.audit.emcy import findings as emcy_findings
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.recorder import topics
@@ -63,10 +68,10 @@ WANTED: dict[str, list[str]] = {
     topics.LOOP_TIMING: ["cycle", "deadline_miss"],
     topics.DRIVE_STATUS: ["statusword", "torque_actual", "emcy_code"],
     topics.SAFETY_EVENTS: ["kind", "reason", "cycle", "trip"],
-    topics.CAN_FRAMES: ["arbitration_id", "is_extended", "dlc"],
+    topics.CAN_FRAMES: ["arbitration_id", "is_extended", "dlc", "data"],
     topics.RECORDER_STATS: ["dropped"],
 }
-OBJECT_FIELDS = ("kind", "reason", "trip")
+OBJECT_FIELDS = ("kind", "reason", "trip", "data")
 
 
 class AuditInputError(Exception):
@@ -304,27 +309,11 @@ def audit_columns(
 
     can = cols.get(topics.CAN_FRAMES) if _present(cols, topics.CAN_FRAMES) else None
     if drive is not None or can is not None:
-        emcy_frames = 0
-        if can is not None:
-            aid = can["arbitration_id"]
-            ext = np.nan_to_num(can["is_extended"], nan=0.0)
-            emcy_frames = int(np.sum((aid >= 0x81) & (aid <= 0xFF) & (ext == 0)))
-        codes = 0
-        if drive is not None:
-            ec = drive["emcy_code"]
-            codes = int(np.sum(np.isfinite(ec) & (ec != 0)))
-        emcy_events = kinds.count("emcy")
-        ok = emcy_frames == 0 and codes == 0 and emcy_events == 0
         checks.append(
-            Check(
-                "EMCY frames",
-                "pass" if ok else "fail",
-                f"{emcy_frames} frames, {codes} status samples with a code, {emcy_events} events",
-                "0",
-            )
+            _emcy_check(can, drive, events, kinds.count("emcy"), aud.torque_off_within_cycles / cfg.bus.cycle_rate)
         )
     else:
-        checks.append(Check("EMCY frames", "n/a", "-", "0", "no /drive/status or /can/frames"))
+        checks.append(Check("EMCY frames", "n/a", "-", "0 faults", "no /drive/status or /can/frames"))
 
     if timing:
         checks.append(_torque_off_check(cols, events, aud.torque_off_within_cycles, aud.torque_off_tolerance))
@@ -333,16 +322,53 @@ def audit_columns(
     return report
 
 
+def _is_trip(kind: object, flag: object) -> bool:
+    """A logged ``trip`` flag decides; logs from before the flag existed fall back to the kind."""
+    return flag is True or (flag is None and str(kind) in TRIP_KINDS)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _emcy_check(
+    can: Columns | None, drive: Columns | None, events: Columns | None, emcy_events: int, window_s: float
+) -> Check:
+    trips = []
+    if events is not None:
+        trips = [
+            Trip(float(t), str(k))
+            for t, k, flag in zip(events.t, events["kind"], events["trip"], strict=True)
+            if _is_trip(k, flag)
+        ]
+    found = emcy_findings(can, drive, trips, window_s)
+    faults = found.faults
+    value = ", ".join(
+        (
+            _plural(len(faults), "fault"),
+            _plural(len(found.resets), "error reset") + " (informational)",
+            _plural(emcy_events, "event"),
+        )
+    )
+    detail = ""
+    if faults:
+        names = sorted({f.what() for f in faults})
+        value += ": " + "; ".join(names[:3]) + (" …" if len(names) > 3 else "")
+        untripped = f"{len(found.unhandled)} of {len(faults)} not followed by a tripping safety event"
+        detail = f"{untripped}; first: {faults[0].describe()}"
+    ok = not faults and emcy_events == 0
+    return Check("EMCY frames", "pass" if ok else "fail", value, "0 faults", detail)
+
+
 def _torque_off_check(cols: dict[str, Columns], events: Columns | None, within: int, tol: float) -> Check:
     limit = f"off within {within} cycles"
     if events is None:
         return Check("torque off after safety events", "pass", "no safety events", limit)
-    trip_flags = events["trip"]
-    trips = []
-    for i, kind in enumerate(events["kind"]):
-        flag = trip_flags[i]
-        if flag is True or (flag is None and str(kind) in TRIP_KINDS):
-            trips.append((int(events["cycle"][i]), str(kind)))
+    trips = [
+        (int(cycle), str(kind))
+        for kind, cycle, flag in zip(events["kind"], events["cycle"], events["trip"], strict=True)
+        if _is_trip(kind, flag)
+    ]
     if not trips:
         return Check("torque off after safety events", "pass", f"{len(events)} events, none tripping", limit)
     lt = cols[topics.LOOP_TIMING]

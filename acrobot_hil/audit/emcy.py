@@ -2,17 +2,18 @@
 
 A CiA-301 EMCY frame has COB-ID 0x080 + node (0x081–0x0FF) and 8 bytes: the error code (u16,
 little-endian), the error register and 5 manufacturer bytes. Code 0x0000 ("error reset / no
-error") is what a node sends when its error condition has cleared: information, never a fault
-(the runtime does not trip on it either). Any other code, and an EMCY frame that cannot be
-decoded, is a fault signal. The drive-status stream carries the same information as the last
-non-zero code the runtime saw (``emcy_code``, sticky); each change to a new non-zero code is
-one more fault signal.
+error") is what a node sends when its error condition has cleared (the emulated drive sends it on
+a CiA-402 fault reset): information, never a fault (the runtime does not trip on it either). Any
+other code is a fault signal, and so is an EMCY frame whose code is unknown: not 8 bytes,
+undecodable, or logged without its ``data``. The drive-status stream carries the last non-zero
+code the runtime saw (``emcy_code``, sticky); a change to a new non-zero code is a fault signal
+unless a logged frame with that code already accounts for it.
 
 A fault signal counts as reacted to when the run's own safety stream holds a tripping event
-that covers it: an ``emcy`` or ``drive_fault`` trip from the signal's cycle up to
-``within`` cycles after it, or any trip logged before it (the torque was already due off).
-Whether the torque really went off in time after that trip is the job of the audit's
-"torque off after safety events" check, which keeps judging every trip as before.
+that covers it: an ``emcy`` or ``drive_fault`` trip from the signal's time up to ``window_s``
+after it, or any trip logged before it (the torque was already due off). Whether the torque
+really went off in time after that trip is the job of the audit's "torque off after safety
+events" check, which judges every trip.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from acrobot_hil.recorder.columns import Columns
 EMCY_FIRST, EMCY_LAST = 0x081, 0x0FF
 NO_ERROR = 0x0000
 REACTION_KINDS = frozenset({"emcy", "drive_fault"})
-_EPS = 1e-9
+_EPS = 1e-9  # s: frames and events of one cycle share its log time
 
 
 @dataclass(frozen=True)
@@ -34,15 +35,21 @@ class Signal:
     """One EMCY seen in the log: a frame (``node`` set) or a new code in /drive/status."""
 
     t: float  # s since the start of the run (log time)
-    code: int | None  # None: an EMCY frame whose payload is not 8 bytes of data
+    code: int | None  # None: a frame whose code cannot be read (``problem`` says why)
     node: int | None = None
+    problem: str = ""
 
     def describe(self) -> str:
+        where = f"node {self.node}" if self.node is not None else "/drive/status"
+        return f"{self.what()} from {where} at {self.t:.4g} s"
+
+    def what(self) -> str:
+        if self.code is None:
+            return f"EMCY of unknown code ({self.problem})"
+        # Imported here: the CANopen package pulls in python-can, which an audit without EMCY never needs.
         from acrobot_hil.canopen.emcy import emcy_name
 
-        what = "malformed EMCY" if self.code is None else f"EMCY {emcy_name(self.code)} (0x{self.code:04X})"
-        where = f"node {self.node}" if self.node is not None else "/drive/status"
-        return f"{what} from {where} at {self.t:.4g} s"
+        return f"EMCY {emcy_name(self.code)} (0x{self.code:04X})"
 
 
 @dataclass(frozen=True)
@@ -55,42 +62,38 @@ class Trip:
 
 @dataclass
 class EmcyFindings:
-    frames: int = 0  # EMCY frames in /can/frames
     resets: list[Signal] = field(default_factory=list)  # code 0x0000: informational
-    faults: list[Signal] = field(default_factory=list)  # frames and status changes with a fault code
+    faults: list[Signal] = field(default_factory=list)  # every fault signal, in time order
     unhandled: list[Signal] = field(default_factory=list)  # faults no trip covers
-    events: int = 0  # ``emcy`` safety events
-
-    @property
-    def ok(self) -> bool:
-        return not self.unhandled
 
 
-def is_emcy_id(arbitration_id: np.ndarray, is_extended: np.ndarray) -> np.ndarray:
-    ext = np.nan_to_num(is_extended, nan=0.0)
-    return np.asarray((arbitration_id >= EMCY_FIRST) & (arbitration_id <= EMCY_LAST) & (ext == 0))
+def _decode(data: object) -> tuple[int | None, str]:
+    """(code, "") or (None, why not) for one logged ``data`` value (hex string)."""
+    from acrobot_hil.canopen.emcy import decode_emcy  # see Signal.what
 
-
-def _code(data: object) -> int | None:
-    from acrobot_hil.canopen.emcy import decode_emcy
-
+    if data is None:
+        return None, "no frame data in the log"
     if not isinstance(data, str):
-        return None
+        return None, "undecodable frame data"
     try:
-        emcy = decode_emcy(bytes.fromhex(data))
+        raw = bytes.fromhex(data)
     except ValueError:
-        return None
-    return None if emcy is None else emcy.code
+        return None, "undecodable frame data"
+    emcy = decode_emcy(raw)
+    if emcy is None:
+        return None, f"malformed: {len(raw)} bytes, not 8"
+    return emcy.code, ""
 
 
 def frame_signals(can: Columns) -> list[Signal]:
     """Every EMCY frame with its code; without a ``data`` column every code is unknown (a fault)."""
-    mask = is_emcy_id(can["arbitration_id"], can["is_extended"])
+    aid = can["arbitration_id"]
+    ext = np.nan_to_num(can["is_extended"], nan=0.0)
     data = can.fields.get("data")
     out = []
-    for i in np.flatnonzero(mask).tolist():
-        code = _code(data[i]) if data is not None else None
-        out.append(Signal(float(can.t[i]), code, int(can["arbitration_id"][i]) - 0x080))
+    for i in np.flatnonzero((aid >= EMCY_FIRST) & (aid <= EMCY_LAST) & (ext == 0)).tolist():
+        code, problem = _decode(data[i] if data is not None else None)
+        out.append(Signal(float(can.t[i]), code, int(aid[i]) - 0x080, problem))
     return out
 
 
@@ -113,15 +116,14 @@ def covered(signal: Signal, trips: list[Trip], window_s: float) -> bool:
     return False
 
 
-def findings(
-    can: Columns | None, drive: Columns | None, trips: list[Trip], emcy_events: int, window_s: float
-) -> EmcyFindings:
+def findings(can: Columns | None, drive: Columns | None, trips: list[Trip], window_s: float) -> EmcyFindings:
     """Sort the log's EMCY signals into error resets and faults, and find the faults no trip covers."""
-    out = EmcyFindings(events=emcy_events)
-    signals = frame_signals(can) if can is not None else []
-    out.frames = len(signals)
+    out = EmcyFindings()
+    frames = frame_signals(can) if can is not None else []
+    signals = list(frames)
     if drive is not None:
-        signals += status_signals(drive)
+        # The runtime sets emcy_code from the frames it receives: a logged frame already counts it.
+        signals += [s for s in status_signals(drive) if not any(f.code == s.code and f.t <= s.t + _EPS for f in frames)]
     for s in sorted(signals, key=lambda s: s.t):
         if s.code == NO_ERROR:
             out.resets.append(s)
