@@ -68,6 +68,7 @@ class Plumbing:
     socket: str = "unix"
     loop_cpu: int | None = None
     emulator_cpu: int | None = None
+    spin: bool = False  # both sides poll instead of sleeping in the kernel (the loop only for its TPDOs)
 
 
 class EmulatorProcess:
@@ -77,6 +78,8 @@ class EmulatorProcess:
         rate, duration = cfg.bus.cycle_rate, cfg.runtime.duration
         cmd = [sys.executable, __file__, "--serve-emulator", "--rates", str(rate), "--duration", str(duration)]
         cmd += ["--socket", plumbing.socket]
+        if plumbing.spin:
+            cmd.append("--spin")
         if plumbing.emulator_cpu is not None:
             cmd += ["--cpus", f",{plumbing.emulator_cpu}"]
         if not cfg.runtime.scheduling.realtime:
@@ -100,14 +103,14 @@ class EmulatorProcess:
 
 
 def serve_emulator(
-    rate: float, duration: float, realtime: bool, truth_frames: bool, socket_kind: str, cpu: int | None
+    rate: float, duration: float, realtime: bool, truth_frames: bool, socket_kind: str, cpu: int | None, spin: bool
 ) -> int:
     """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit)."""
     import os
 
     from loopback_bus import LoopbackBus, listen
 
-    from acrobot_hil.bus import CanTransport
+    from acrobot_hil.bus import CanTransport, TransportError
     from firmware_sim.emulator import Emulator
 
     if realtime:
@@ -121,8 +124,17 @@ def serve_emulator(
     server.settimeout(30)
     conn, _ = server.accept()
     emu = Emulator(cfg, CanTransport(LoopbackBus(channel="peer", sock=conn)))
-    emu.start()
     deadline = time.monotonic() + duration + 60
+    if spin:
+        # Firmware on its own core: poll the socket in a tight loop (no sleep in the kernel, so no
+        # wake-up latency), with the idle work between polls as usual.
+        while time.monotonic() < deadline:
+            try:
+                emu.step(0.0)
+            except TransportError:
+                break  # the peer closed: the run is over
+        return 0
+    emu.start()
     while emu.last_error is None and time.monotonic() < deadline:
         time.sleep(0.05)
     emu.stop()
@@ -251,8 +263,8 @@ def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict
         deadline = t_next
         values.clear()
         got.clear()
+        t_sync = time.perf_counter()  # before the call, as in our loop: the frame leaves inside it
         network.sync.transmit()
-        t_sync = time.perf_counter()
         got.wait(0.6 * period)
         tau = 0.0
         complete = wanted <= values.keys()
@@ -310,6 +322,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--cpus", default="", metavar="LOOP,EMULATOR", help="pin the loop and the emulator process, e.g. 0,1"
     )
+    ap.add_argument(
+        "--spin",
+        action="store_true",
+        help="the emulator process and our loop's TPDO wait busy-poll (runtime.scheduling.poll_tpdos); use with --cpus",
+    )
     ap.add_argument("--serve-emulator", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     loop_cpu, _, emu_cpu = args.cpus.partition(",")
@@ -322,6 +339,7 @@ def main(argv: list[str] | None = None) -> int:
             not args.no_truth_frames,
             plumbing.socket,
             plumbing.emulator_cpu,
+            plumbing.spin,
         )
     separate = args.emulator == "process"
     results: dict[str, Any] = {
@@ -332,6 +350,7 @@ def main(argv: list[str] | None = None) -> int:
         "truth_frames": not args.no_truth_frames,
         "socket": plumbing.socket,
         "cpus": args.cpus or "unpinned",
+        "spin": args.spin,
         "rates": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
@@ -339,8 +358,9 @@ def main(argv: list[str] | None = None) -> int:
             cfg = bench_config(
                 rate, args.duration, not args.no_realtime, not args.no_log_frames, not args.no_truth_frames
             )
-            if plumbing.loop_cpu is not None:
-                cfg = with_overrides(cfg, {"runtime": {"scheduling": {"cpu": plumbing.loop_cpu}}})
+            if plumbing.loop_cpu is not None or plumbing.spin:
+                sched = {"cpu": plumbing.loop_cpu, "poll_tpdos": plumbing.spin}
+                cfg = with_overrides(cfg, {"runtime": {"scheduling": sched}})
             ours, base = [], []
             for _ in range(args.repeats):  # interleaved, so both see the same machine load
                 ours.append(run_ours(cfg, Path(tmp), separate, plumbing))

@@ -50,6 +50,11 @@ class Scheduling(StrictModel):
         le=0.001,
         description="Busy-wait this long (s) before each deadline instead of sleeping (costs CPU).",
     )
+    poll_tpdos: bool = Field(
+        default=False,
+        description="Busy-poll the bus for the cycle's TPDOs instead of blocking in the kernel: saves the "
+        "thread's wake-up (tens of µs) but spins a core for the wait; for a loop pinned to its own CPU.",
+    )
 
 
 class RuntimeConfig(StrictModel):

@@ -58,6 +58,15 @@ class _Track:
     plan_t: float = 0.0
 
 
+def _wrap_exact(angle: object) -> NDArray[np.float64]:
+    """``wrap_array``, but angles already in [−π, π] pass unchanged, as ``wrap`` (math.remainder) leaves them.
+
+    wrap_array's (θ + π) mod 2π − π moves θ by up to an ulp of π; the optimiser carries that to ~1e-12
+    of the torque within a few re-plans, and a batch case would no longer be the scalar run bit for bit."""
+    a = np.asarray(angle, dtype=float)
+    return np.asarray(np.where(np.abs(a) <= math.pi, a, wrap_array(a)))
+
+
 class MpcController(BatchController):
     """``kind: mpc``. Stateful (observer, plans): ``reset()`` between runs."""
 
@@ -179,8 +188,8 @@ class MpcController(BatchController):
     # -- a batch of runs (simulation only: always inline) ---------------------------------------
 
     def torque_batch(self, state: JointState, t: float) -> NDArray[np.float64]:
-        tp = wrap_array(state.theta_p)
-        ta = wrap_array(state.theta_a)
+        tp = _wrap_exact(state.theta_p)
+        ta = _wrap_exact(state.theta_a)
         wp = np.asarray(state.omega_p, dtype=float)
         wa = np.asarray(state.omega_a, dtype=float)
         n = tp.shape[0]

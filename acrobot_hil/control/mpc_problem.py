@@ -129,6 +129,9 @@ class MpcProblem:
             "print_status": False,
             "print_time": False,
             "error_on_fail": False,
+            # A state far outside the basin (a region-of-attraction sweep) overflows the prediction;
+            # the solve then reports a non-finite plan, which the controller drops. No console spam.
+            "show_eval_warnings": False,
             "qpsol_options": _QPSOL_OPTIONS,
         }
         self._solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)

@@ -126,6 +126,7 @@ class CyclicLoop:
         self.cycle = 0
         self._comms_lost = False
         self._prev: JointState | None = None
+        self._prev_cycle = 0
         self._glitch_run = 0
         self.glitches = 0
         self._dry_kinds: set[str] = set()
@@ -241,12 +242,15 @@ class CyclicLoop:
             deadline = t_sync + round(self.rt.tpdo_wait * self.period_ns)
         now_s = self._now_s(t_sync)
         last_in = -1
+        poll = self.rt.scheduling.poll_tpdos and not self.lockstep
         while not tpdo.all_fresh():
             left = deadline - time.monotonic_ns()
             if left <= 0:
                 break
-            msg = transport.recv(left / 1e9)
+            msg = transport.recv(0.0 if poll else left / 1e9)
             if msg is None:
+                if poll:
+                    continue
                 break
             t_in = time.monotonic_ns()
             if router.handle(msg, self.cycle, now_s):
@@ -268,16 +272,22 @@ class CyclicLoop:
         prev = self._prev
         if prev is None:
             return True
-        T = self.period
+        # Judge against the last *accepted* sample over the time since it, not one period: after a
+        # missed TPDO or a rejected sample, a fast-moving link is legitimately further away, and a
+        # one-period test would reject every later sample while the last torque is held unchecked.
+        gap = max(1, cycle - self._prev_cycle)
+        T = gap * self.period
+        limit = self.max_step * gap
         jump_p = abs(new.theta_p - prev.theta_p - 0.5 * (new.omega_p + prev.omega_p) * T)
         jump_a = abs(new.theta_a - prev.theta_a - 0.5 * (new.omega_a + prev.omega_a) * T)
-        if jump_p <= self.max_step and jump_a <= self.max_step:
+        if jump_p <= limit and jump_a <= limit:
             self._glitch_run = 0
             return True
         self.glitches += 1
         self._glitch_run += 1
-        joint = "θ_p" if jump_p > self.max_step else "θ_a"
-        reason = f"{joint} jumped {max(jump_p, jump_a):.3f} rad in one cycle; sample not used"
+        joint = "θ_p" if jump_p > limit else "θ_a"
+        span = "one cycle" if gap == 1 else f"{gap} cycles"
+        reason = f"{joint} jumped {max(jump_p, jump_a):.3f} rad in {span}; sample not used"
         trip = self._glitch_run >= self.rt.tpdo_timeout_cycles
         self.safety.add(SafetyEvent("encoder_glitch", reason, cycle, trip=trip))
         return False
@@ -290,6 +300,7 @@ class CyclicLoop:
         if fresh:
             if self._plausible(measured, cycle):
                 self.state = self._prev = measured
+                self._prev_cycle = cycle
             else:
                 fresh = False
         if fb.statusword is None:
@@ -356,8 +367,11 @@ class CyclicLoop:
             jitter_ns = wake - deadline
             now_s = self._now_s(wake)
             self._drain(now_s)
-            transport.send(sync_message(self.sync_counter.next()))
+            sync = sync_message(self.sync_counter.next())
+            # Timed from the call, not its return: the frame leaves inside the call, and the return
+            # can come late (another thread may take the GIL meanwhile), which would flatter the latency.
             t_sync = time.monotonic_ns()
+            transport.send(sync)
             self._receive_tpdos(t_sync)
             fresh = self.tpdo.end_cycle(cycle, self.safety)
             # Without feedback nothing can be confirmed: stop waiting for it, and stop at the shortest.

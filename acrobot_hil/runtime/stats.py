@@ -25,7 +25,7 @@ class Percentiles:
 class TimingSummary:
     cycles: int
     jitter: Percentiles  # s: wake-up time minus deadline
-    latency: Percentiles  # s: SYNC sent → RPDO sent
+    latency: Percentiles  # s: SYNC send called → RPDO sent
     misses: int  # cycles whose RPDO left after the next deadline
     host: Percentiles | None = None  # s: last TPDO received → RPDO sent, cycles that got all their TPDOs
 

@@ -10,10 +10,15 @@ import time
 import numpy as np
 import pytest
 
+from acrobot_hil.bus import open_transport
 from acrobot_hil.command import TorqueScale
+from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.config.runtime import JointCalibration, Scheduling
+from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import JointState
 from acrobot_hil.joint import JointConverter, JointScale
+from acrobot_hil.runtime.layout import BusLayout
+from acrobot_hil.runtime.loop import CyclicLoop
 from acrobot_hil.runtime.scheduling import setup_realtime, sleep_until
 from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
 from acrobot_hil.runtime.stats import CycleStats
@@ -141,3 +146,34 @@ def test_stop_sequence_phases_and_shortcuts() -> None:
         silent.step(steps, None, urgent=True)
         steps += 1
     assert steps <= 4  # no feedback: every phase once, without waiting for confirmation
+
+
+def _loop_for_plausibility() -> CyclicLoop:
+    cfg = AcrobotConfig()
+    transport = open_transport("virtual", "plausibility-unit")
+    loop = CyclicLoop(
+        cfg,
+        BusLayout.from_config(cfg.bus),
+        transport,
+        make_controller("none", cfg),
+        lockstep=True,
+        stop=StopRequest(),
+    )
+    transport.close()
+    return loop
+
+
+def test_plausibility_is_judged_over_the_time_since_the_last_accepted_sample() -> None:
+    # A link turning at 20 rad/s moves 0.1 rad in 5 ms. After four samples were lost, the next one
+    # is 5 cycles on: it must be accepted, or every later sample is rejected while the last torque is held.
+    loop = _loop_for_plausibility()
+    T, w = loop.period, 20.0
+    assert loop.max_step < w * 5 * T  # one period's tolerance would reject it
+    loop._prev, loop._prev_cycle = JointState(0.0, 0.0, 0.0, w), 100
+    assert loop._plausible(JointState(0.0, w * 5 * T, 0.0, w), 105)
+    assert loop.glitches == 0
+    # A genuine glitch (a jump its rate does not explain) is still caught right after a gap.
+    assert not loop._plausible(JointState(0.5, w * 5 * T, 0.0, w), 105)
+    assert loop.glitches == 1
+    reason = loop.safety.events[-1].reason
+    assert loop.safety.events[-1].kind == "encoder_glitch" and "in 5 cycles" in reason
