@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,22 +32,11 @@ from numpy.typing import NDArray
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.batch import BatchController, wrap, wrap_array
 from acrobot_hil.control.mpc_problem import NX, MpcProblem, Plan, shifted
+from acrobot_hil.control.mpc_stats import MpcStats
 from acrobot_hil.control.observer import MomentumObserver
 from acrobot_hil.dynamics import AcrobotModel, JointState
 
 _EPS_T = 1e-9
-
-
-@dataclass
-class MpcStats:
-    """Solver bookkeeping, so a run can say how the optimiser kept up."""
-
-    background: bool = False  # solved in the worker thread (mpc.solve: background)
-    solves: int = 0
-    failed: int = 0  # non-finite result; the previous plan was kept
-    skipped: int = 0  # background: a re-plan instant came while the last solve was still running
-    solve_time_max: float = 0.0
-    solve_times: list[float] = field(default_factory=list)
 
 
 @dataclass

@@ -9,9 +9,17 @@ from acrobot_hil.control.batch import BatchController
 from acrobot_hil.control.kapitza import KapitzaController, KapitzaLiteralController
 from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.control.lqr_integral import LqrIntegralController
-from acrobot_hil.control.mpc import MpcController
 from acrobot_hil.control.pfl import PflController
 from acrobot_hil.control.zero import ZeroController
+
+
+def _mpc(cfg: AcrobotConfig) -> BatchController:
+    # CasADi loads only when an MPC is built: every other command, and the vcan VM's slow
+    # 9p imports, never pay for its native libraries.
+    from acrobot_hil.control.mpc import MpcController
+
+    return MpcController(cfg)
+
 
 CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "kapitza": KapitzaController,
@@ -20,7 +28,7 @@ CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "pfl": PflController,
     "none": ZeroController,
     "lqr-integral": LqrIntegralController,
-    "mpc": MpcController,
+    "mpc": _mpc,
 }
 CONTROLLER_KINDS: tuple[str, ...] = tuple(CONTROLLERS)
 

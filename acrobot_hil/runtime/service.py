@@ -27,7 +27,7 @@ from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.config.mpc import resolve_solve
 from acrobot_hil.control import make_controller
-from acrobot_hil.control.mpc import MpcStats
+from acrobot_hil.control.mpc_stats import MpcStats
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 from acrobot_hil.runtime.boot import Booter, BootError
 from acrobot_hil.runtime.layout import BusLayout, LayoutError

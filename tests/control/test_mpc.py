@@ -226,3 +226,21 @@ def test_solve_auto_resolves_by_pacing() -> None:
         s = MpcSettings(solve=fixed)
         assert resolve_solve(s, wall_clock=True) is s and resolve_solve(s, wall_clock=False) is s
     assert not _mpc(_cfg(solve="auto")).stats.background  # outside the service, auto is inline
+
+
+def test_casadi_loads_only_when_an_mpc_is_built() -> None:
+    # Every other controller, the service and the vcan VM (slow imports over 9p) never pay for CasADi.
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys\n"
+        "import acrobot_hil.control, acrobot_hil.runtime.service\n"
+        "before = 'casadi' in sys.modules\n"
+        "from acrobot_hil.config import AcrobotConfig\n"
+        "acrobot_hil.control.make_controller('mpc', AcrobotConfig())\n"
+        "print(before, 'casadi' in sys.modules)\n"
+    )
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["False", "True"]
