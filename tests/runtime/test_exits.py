@@ -13,7 +13,7 @@ from typing import Any
 
 import can
 import pytest
-from rt_helpers import REPO, paper_config, run
+from rt_helpers import REPO, Logs, paper_config, run
 from test_boot import Capture
 
 from acrobot_hil.bus import open_transport
@@ -250,3 +250,29 @@ def test_hung_controller_is_stopped_by_the_drive(tmp_path: Path, scripted: dict[
     # When the controller came back it saw the fault and stopped.
     assert out.exit_code == EXIT_SAFETY and out.result is not None and out.result.trip is not None
     assert out.result.trip.kind in ("drive_fault", "emcy")
+
+
+def _nmt_commands(logs: Logs) -> list[tuple[int, int]]:
+    """(command, node) of every NMT frame the host sent, in log order."""
+    out = []
+    for _, m in logs.get("/can/frames", []):
+        if m["arbitration_id"] == 0x000 and m["direction"] == "tx":
+            data = bytes.fromhex(m["data"])
+            out.append((data[0], data[1]))
+    return out
+
+
+def test_the_closing_nmt_frames_are_in_the_log(tmp_path: Path) -> None:
+    # The service sends NMT "enter pre-operational" after the last cycle; the log must hold it too.
+    out, logs = run(paper_config(runtime={"duration": 0.2}), tmp_path / "run.mcap")
+    assert out.exit_code == EXIT_OK, out.message
+    nmt = _nmt_commands(logs)
+    assert nmt and nmt[-1][0] == 0x80, nmt  # 0x80: enter pre-operational
+
+
+def test_the_emergency_off_frames_of_an_exception_are_in_the_log(tmp_path: Path, scripted: dict[str, Scripted]) -> None:
+    cfg = paper_config(runtime={"duration": 5.0})
+    cfg = cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"kind": "raise"})})  # type: ignore[dict-item]
+    out, logs = run(cfg, tmp_path / "run.mcap")
+    assert out.exit_code == EXIT_EXCEPTION
+    assert _nmt_commands(logs)[-1][0] == 0x80
