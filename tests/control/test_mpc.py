@@ -244,3 +244,18 @@ def test_casadi_loads_only_when_an_mpc_is_built() -> None:
     res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=False)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["False", "True"]
+
+
+def test_gauss_newton_hessian_gives_the_exact_hessians_first_iterate() -> None:
+    # One SQP iteration from zero multipliers: the Lagrangian's Hessian is the cost's, so the cheap
+    # constant Gauss-Newton Hessian must give the same plan (to solver round-off).
+    cfg = _cfg()
+    m = AcrobotModel.from_params(cfg.plant)
+    s = cfg.controller.mpc
+    gn, exact = MpcProblem(m, s, LIMIT), MpcProblem(m, s, LIMIT, exact_hessian=True)
+    for x0, d in ((np.array([0.05, -0.1, 0.0, 0.2]), (0.5, 0.1)), (np.array([-0.3, 1.2, 0.4, -2.0]), (-3.0, 0.0))):
+        a, b = gn.solve(x0, d, s.max_lean, None), exact.solve(x0, d, s.max_lean, None)
+        assert a.ok and b.ok
+        assert np.abs(a.inputs - b.inputs).max() <= 1e-6 * LIMIT
+        assert np.abs(a.states - b.states).max() <= 1e-8
+        assert np.abs(a.inputs).max() > 1.0  # a real plan, not a trivial zero
