@@ -103,6 +103,7 @@ LOOP_LABELS = {
     "jitter": ("wake-up jitter", "µs"),
     "latency": ("SYNC→RPDO latency", "µs"),
     "misses": ("deadline misses", ""),
+    "host": ("last TPDO in→RPDO out (the controller host's share)", "µs"),
 }
 # Bookkeeping of a result dict: settings and metadata, never rows of the table.
 SKIP = {"rows", "notes", "stdout", "python", "machine", "runs", "cycles"}
