@@ -31,6 +31,7 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent
 BENCHES: dict[str, tuple[str, str]] = {
+    "floor": ("bench_floor.py", "the machine's own wake-up floor for a 1 kHz loop"),
     "control": ("bench_control.py", "control-law evaluation time"),
     "batch": ("bench_batch.py", "batch simulation vs solve_ivp"),
     "loop": ("bench_loop.py", "loop jitter and latency at 500 Hz and 1 kHz"),
