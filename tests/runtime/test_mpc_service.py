@@ -71,9 +71,11 @@ def test_fig4_push_over_the_bus_recovers_and_is_the_bus_model_bit_for_bit(tmp_pa
 
 def test_wall_clock_run_solves_in_background_without_stalling_the_loop(tmp_path: Path) -> None:
     cfg = _mpc_config(
-        # Generous drive watchdogs and feedback checks: this shared 2-core machine stalls at times, and
-        # the test is about where the solver runs, not about the machine keeping 1 kHz.
+        # Generous drive watchdogs, feedback checks and envelopes: this shared 2-core machine stalls at
+        # times (tens of ms on some hosts, the plant running on meanwhile), and the test is about where the
+        # solver runs, not about the machine keeping 1 kHz. (One CI run swung θ_a past the 170° envelope.)
         bus={"sync_timeout_cycles": 2000, "rpdo_timeout_cycles": 2000},
+        limits={"theta_p_max": 100.0, "theta_a_max": 100.0, "com_angle_max": 100.0, "joint_velocity": 1000.0},
         emulator={"clock": "wall"},
         runtime={
             "duration": 1.5,
