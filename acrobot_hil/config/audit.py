@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field, NonNegativeInt, PositiveFloat, PositiveInt
 
-from acrobot_hil.config.models import StrictModel
+from acrobot_hil.config.base import StrictModel
 
 
 class AuditLimits(StrictModel):

@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, PositiveFloat, field_validator, model_validator
 
-from acrobot_hil.config.models import StrictModel
+from acrobot_hil.config.base import StrictModel
 
 
 def parse_entry_spec(spec: str) -> tuple[int, int]:

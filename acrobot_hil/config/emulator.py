@@ -6,7 +6,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, NonNegativeFloat, PositiveFloat
 
-from acrobot_hil.config.models import InitialState, PlantParams, StrictModel, TipForce
+from acrobot_hil.config.base import StrictModel
+from acrobot_hil.config.models import InitialState, PlantParams, TipForce
 
 Fraction = Annotated[float, Field(ge=0.0, le=1.0)]
 

@@ -2,19 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from pydantic import Field, PositiveFloat
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
-
-NonNegFloat = Annotated[float, Field(ge=0.0)]
+from acrobot_hil.config.base import NonNegFloat, StrictModel
 
 
-# models.py imports this module, so it cannot import models.StrictModel back; same settings.
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
-
-
-class LqrIntegralGains(_Strict):
+class LqrIntegralGains(StrictModel):
     """Weights on (θ_p, θ_a, θ̇_p, θ̇_a, ∫θ_p dt) and τ_a, plus the anti-windup settings.
 
     The integral state is what lets the law hold a steady push: it trims the posture

@@ -8,20 +8,13 @@ model itself, so downstream code never sees degrees.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
+from pydantic import Field, PositiveFloat, model_validator
 
+from acrobot_hil.config.base import NonNegFloat, StrictModel
 from acrobot_hil.config.lqr_integral import LqrIntegralGains
 from acrobot_hil.config.mpc import MpcSettings
-
-NonNegFloat = Annotated[float, Field(ge=0.0)]
-
-
-class StrictModel(BaseModel):
-    """Base for every config section: unknown keys are errors, values are frozen."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
 
 
 class Friction(StrictModel):
@@ -233,7 +226,7 @@ class SimSettings(StrictModel):
         return self
 
 
-# Section modules import StrictModel/PlantParams from this (then partly loaded) module, so they come last.
+# Section modules import PlantParams and friends from this (then partly loaded) module, so they come last.
 from acrobot_hil.config.audit import AuditLimits  # noqa: E402
 from acrobot_hil.config.bus import BusConfig  # noqa: E402
 from acrobot_hil.config.emulator import EmulatorConfig  # noqa: E402

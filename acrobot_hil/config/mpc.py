@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, PositiveInt
+from pydantic import Field, PositiveFloat, PositiveInt
 
-NonNegFloat = Annotated[float, Field(ge=0.0)]
-
-
-# models.py imports this module, so it cannot import models.StrictModel back; same settings.
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=True)
+from acrobot_hil.config.base import NonNegFloat, StrictModel
 
 
-class MpcSettings(_Strict):
+class MpcSettings(StrictModel):
     """Horizon, weights and observer of the MPC, plus how its solves are scheduled.
 
     The cost is Σ h·[(x−x_eq)ᵀ Q (x−x_eq) + r (τ_a−τ_eq)²] + terminal (x_N−x_eq)ᵀ P (x_N−x_eq),

@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import Field, PositiveFloat, PositiveInt, model_validator
 
-from acrobot_hil.config.models import StrictModel
+from acrobot_hil.config.base import StrictModel
 
 
 class JointCalibration(StrictModel):

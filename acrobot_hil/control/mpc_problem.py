@@ -34,7 +34,7 @@ from scipy.linalg import solve_continuous_are
 
 from acrobot_hil.config.mpc import MpcSettings
 from acrobot_hil.control.linearise import upright_linearisation
-from acrobot_hil.dynamics import AcrobotModel, accelerations
+from acrobot_hil.dynamics import AcrobotModel, accelerations, mass_matrix
 
 NX = 4
 # qrqp: CasADi's own active-set QP solver, bundled with it. Its median solve on the Fig. 4 push
@@ -63,12 +63,10 @@ def disturbed_dynamics(m: AcrobotModel) -> ca.Function:
     u = ca.SX.sym("u")
     d = ca.SX.sym("d", 2)
     ap, aa = accelerations(m, x[0], x[1], x[2], x[3], u, 0.0, 0.0, xp=ca)
-    # Add M⁻¹ d to the accelerations, with M written out as in dynamics.mass_matrix.
-    m_pp = m.a_pp + 2.0 * m.a_c * ca.cos(x[1])
-    m_pa = m.a_pa + m.a_c * ca.cos(x[1])
-    det = m_pp * m.a_aa - m_pa * m_pa
-    ap = ap + (m.a_aa * d[0] - m_pa * d[1]) / det
-    aa = aa + (m_pp * d[1] - m_pa * d[0]) / det
+    mm = mass_matrix(m, x[1], xp=ca)  # add M⁻¹ d to the accelerations
+    det = mm.m_pp * mm.m_aa - mm.m_pa * mm.m_pa
+    ap = ap + (mm.m_aa * d[0] - mm.m_pa * d[1]) / det
+    aa = aa + (mm.m_pp * d[1] - mm.m_pa * d[0]) / det
     return ca.Function("f", [x, u, d], [ca.vertcat(x[2], x[3], ap, aa)])
 
 
@@ -149,12 +147,10 @@ class MpcProblem:
                 ["hess_gamma_x_x"],
             )
         self._solver = ca.nlpsol("mpc", "sqpmethod", nlp, opts)
-        n_x = NX * (n + 1)
+        self._n_x = n_x = NX * (n + 1)
         self._lbx = np.concatenate([np.full(n_x, -np.inf), np.full(n, -torque_limit)])
         self._ubx = np.concatenate([np.full(n_x, np.inf), np.full(n, torque_limit)])
-        self._n_g = NX * (n + 1)
-        grav = m.grav_p + m.grav_a
-        self._grav = grav
+        self._grav = m.grav_p + m.grav_a
 
     def equilibrium(self, d_p: float, d_a: float, max_lean: float) -> tuple[NDArray[np.float64], float]:
         """The upright-like posture that holds a constant generalised force (d_p, d_a).
@@ -179,7 +175,7 @@ class MpcProblem:
         p = np.concatenate([x0, np.asarray(d, dtype=float), x_eq, [u_eq]])
         out = self._solver(x0=w0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=0.0, ubg=0.0)
         w = np.asarray(out["x"], dtype=float).ravel()
-        n_x = NX * (self.n + 1)
+        n_x = self._n_x
         states = w[:n_x].reshape((NX, self.n + 1), order="F")
         inputs = np.clip(w[n_x:], -self.torque_limit, self.torque_limit)
         ok = bool(np.isfinite(w).all())
