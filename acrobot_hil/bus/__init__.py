@@ -134,13 +134,12 @@ class CanTransport(Transport):
             raise TransportError(f"send failed: {err}") from None
 
     def _send_many(self, msgs: Sequence[can.Message]) -> None:
+        if self._bus_send_many is None:
+            super()._send_many(msgs)  # frame by frame through _send
+            return
         try:
             with self._send_lock:
-                if self._bus_send_many is not None:
-                    self._bus_send_many(msgs)
-                else:
-                    for msg in msgs:
-                        self.bus.send(msg)
+                self._bus_send_many(msgs)
         except (can.CanError, OSError, ValueError) as err:
             raise TransportError(f"send failed: {err}") from None
 

@@ -131,6 +131,7 @@ class CyclicLoop:
         self.glitches = 0
         self._dry_kinds: set[str] = set()
         self.max_step = self.rt.max_angle_step
+        self._poll_tpdos = self.rt.scheduling.poll_tpdos and not lockstep  # lockstep waits are not deadlines
 
     # --- taps and logging --------------------------------------------------------------------------------
 
@@ -242,7 +243,7 @@ class CyclicLoop:
             deadline = t_sync + round(self.rt.tpdo_wait * self.period_ns)
         now_s = self._now_s(t_sync)
         last_in = -1
-        poll = self.rt.scheduling.poll_tpdos and not self.lockstep
+        poll = self._poll_tpdos
         while not tpdo.all_fresh():
             left = deadline - time.monotonic_ns()
             if left <= 0:

@@ -18,6 +18,7 @@ from test_boot import Capture
 
 from acrobot_hil.bus import open_transport
 from acrobot_hil.canopen import Obj, State, decode_emcy, sync_message
+from acrobot_hil.canopen.nmt import NmtCommand, NmtRequest, decode_nmt
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import registry
 from acrobot_hil.control.base import Controller
@@ -252,13 +253,14 @@ def test_hung_controller_is_stopped_by_the_drive(tmp_path: Path, scripted: dict[
     assert out.result.trip.kind in ("drive_fault", "emcy")
 
 
-def _nmt_commands(logs: Logs) -> list[tuple[int, int]]:
-    """(command, node) of every NMT frame the host sent, in log order."""
+def _nmt_commands(logs: Logs) -> list[NmtRequest]:
+    """Every NMT request the host sent, in log order."""
     out = []
     for _, m in logs.get("/can/frames", []):
         if m["arbitration_id"] == 0x000 and m["direction"] == "tx":
-            data = bytes.fromhex(m["data"])
-            out.append((data[0], data[1]))
+            req = decode_nmt(bytes.fromhex(m["data"]))
+            assert req is not None, m
+            out.append(req)
     return out
 
 
@@ -267,7 +269,7 @@ def test_the_closing_nmt_frames_are_in_the_log(tmp_path: Path) -> None:
     out, logs = run(paper_config(runtime={"duration": 0.2}), tmp_path / "run.mcap")
     assert out.exit_code == EXIT_OK, out.message
     nmt = _nmt_commands(logs)
-    assert nmt and nmt[-1][0] == 0x80, nmt  # 0x80: enter pre-operational
+    assert nmt and nmt[-1].command is NmtCommand.ENTER_PRE_OPERATIONAL, nmt
 
 
 def test_the_emergency_off_frames_of_an_exception_are_in_the_log(tmp_path: Path, scripted: dict[str, Scripted]) -> None:
@@ -275,4 +277,4 @@ def test_the_emergency_off_frames_of_an_exception_are_in_the_log(tmp_path: Path,
     cfg = cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"kind": "raise"})})  # type: ignore[dict-item]
     out, logs = run(cfg, tmp_path / "run.mcap")
     assert out.exit_code == EXIT_EXCEPTION
-    assert _nmt_commands(logs)[-1][0] == 0x80
+    assert _nmt_commands(logs)[-1].command is NmtCommand.ENTER_PRE_OPERATIONAL
