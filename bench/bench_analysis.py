@@ -25,6 +25,7 @@ import json
 import math
 import os
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -82,7 +83,7 @@ def _segment(cfg: AcrobotConfig, seconds: int) -> list[tuple[bytes, bytes, bytes
 
 def generate(path: Path, seconds: int = 3600, segment_s: int = 60) -> None:
     cfg = AcrobotConfig()
-    seg = _segment(cfg, segment_s)
+    seg = _segment(cfg, min(segment_s, seconds))  # a short (smoke-test) log needs no whole minute
     meta = RunMetadata.collect(command="bench")
     names = (topics.STATE, topics.COMMAND, topics.COM, topics.DISTURBANCE)
     with open(path, "wb") as f:
@@ -186,6 +187,8 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="also write the results here as JSON")
     ap.add_argument("--read-phase", choices=READERS, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if not (1 <= args.seconds <= 36000 and 1 <= args.runs <= 100) or (args.baseline_runs or 1) < 1:
+        sys.exit("error: --seconds must be in [1, 36000], --runs in [1, 100], --baseline-runs at least 1")
     if args.read_phase:  # child mode of read_once
         fn = columns_read if args.read_phase == "columns" else naive_read
         t0 = time.perf_counter()
@@ -264,6 +267,8 @@ def main() -> None:
         args.json.write_text(text + "\n")
     if not args.keep and args.log is None:
         log.unlink()
+    if not args.keep:
+        shutil.rmtree(tmp, ignore_errors=True)  # the analyze outputs (plots, reports) of each run
 
 
 if __name__ == "__main__":

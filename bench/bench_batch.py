@@ -1,17 +1,19 @@
-"""Batch integrator vs scipy solve_ivp one case at a time, on the same initial conditions, in one run.
+"""Batch integrator vs the same integrator one case at a time (and scipy solve_ivp), in one run.
 
 Usage: .venv/bin/python bench/bench_batch.py [--json out.json] [--cases 1000] [--duration 0.05]
        [--repeats 3] [--full-sweep/--no-full-sweep]
 
-Baselines (what a user would write), one case at a time with the controller's scalar ``torque``:
-``solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) once per 1 ms control period with the torque held,
-i.e. the same sampled loop as the batch (the like-for-like baseline, and the ratio the target
-refers to); and ``solve_ivp`` once per case with the torque evaluated inside the right-hand side
-(no hold: cheaper, because RK45 then takes ~10 ms steps, but a different model).
 Candidate: ``simulate_batch`` (fixed-step RK4 at 1 ms, controller sampled at 1 kHz, zero-order
-hold) over all cases at once. All use the ``lqr`` controller and the section IV plant, no torque
-limit, so the comparison is about the integrators. Each figure is the median of ``--repeats``
-runs. ``--full-sweep`` also times the 61×61 × 10 s ROA sweep (target < 120 s).
+hold) over all cases at once. Baselines, one case at a time with the controller's scalar
+``torque``: the like-for-like one, and the ratio the ≥ 50× target refers to, is the scalar loop
+of the same integrator (``dynamics.rk4_step`` with ``math``, 1 ms steps, the torque held per
+1 ms period): same scheme, same steps, so only the batching differs, and the final states agree
+to round-off. Beside it, ``solve_ivp`` (RK45, rtol 1e-6, atol 1e-9) once per 1 ms control period
+with the torque held (the same sampled loop, another integrator); and ``solve_ivp`` once per
+case with the torque evaluated inside the right-hand side (no hold: cheaper, because RK45 then
+takes ~10 ms steps, but a different model). All use the ``lqr`` controller and the section IV
+plant, no torque limit. Each figure is the median of ``--repeats`` runs. ``--full-sweep`` also
+times the 61×61 × 10 s ROA sweep (target < 120 s).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +33,7 @@ from scipy.integrate import solve_ivp
 
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control import make_controller
-from acrobot_hil.dynamics import AcrobotModel, JointState, accelerations
+from acrobot_hil.dynamics import AcrobotModel, JointState, accelerations, rk4_step
 from acrobot_hil.roa import RoaGrid, roa_settings, run_roa
 from acrobot_hil.sim.batch import BatchSettings, simulate_batch
 
@@ -74,19 +77,39 @@ def run_solve_ivp(cfg: AcrobotConfig, init: JointState, duration: float, zoh: bo
     return out
 
 
+def run_scalar_rk4(cfg: AcrobotConfig, init: JointState, duration: float) -> np.ndarray:
+    """One case at a time: the batch's own scheme (RK4, 1 ms, torque held per 1 kHz period) on floats."""
+    m = AcrobotModel.from_params(cfg.plant)
+    ctl = make_controller("lqr", cfg)
+    step = 1e-3
+    out = np.empty((len(init.theta_p), 4))
+    for i in range(len(init.theta_p)):
+        ctl.reset()
+        s = JointState(*(float(v[i]) for v in init))
+        for k in range(round(duration / step)):
+            s = rk4_step(m, s, ctl.torque(s, k * step), step)
+        out[i] = s
+    return out
+
+
 def run_batch(cfg: AcrobotConfig, init: JointState, duration: float) -> np.ndarray:
     st = BatchSettings(duration=duration, step=1e-3, control_rate=1000.0)
     res = simulate_batch(cfg.plant, lambda: make_controller("lqr", cfg), init, st)
     return np.stack(res.final, axis=1)
 
 
-def median_time(fn: object, repeats: int) -> tuple[float, list[float], object]:
-    times, result = [], None
+def median_times(
+    fns: dict[str, Callable[[], np.ndarray]], repeats: int
+) -> dict[str, tuple[float, list[float], np.ndarray]]:
+    """Median wall time of each fn over ``repeats``, interleaved so that all see the same machine load."""
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    last: dict[str, np.ndarray] = {}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times, result
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            last[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+    return {k: (statistics.median(v), v, last[k]) for k, v in times.items()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,25 +122,51 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     cfg = AcrobotConfig()
+    if not (1 <= args.cases <= 1_000_000 and 0 < args.duration <= 100 and 1 <= args.repeats <= 100):
+        print("error: --cases in [1, 1e6], --duration in (0, 100] s, --repeats in [1, 100]", file=sys.stderr)
+        return 2
     init = initial_conditions(args.cases)
-    t_zoh, zoh_runs, y_zoh = median_time(lambda: run_solve_ivp(cfg, init, args.duration, True), args.repeats)
-    t_ivp, ivp_runs, _ = median_time(lambda: run_solve_ivp(cfg, init, args.duration, False), args.repeats)
-    t_batch, batch_runs, y_batch = median_time(lambda: run_batch(cfg, init, args.duration), args.repeats)
-    ratio = t_zoh / t_batch
+    run_batch(cfg, init, args.duration)  # warm-up, untimed: the first call pays one-off set-up
+    timed = median_times(
+        {
+            "rk4": lambda: run_scalar_rk4(cfg, init, args.duration),
+            "zoh": lambda: run_solve_ivp(cfg, init, args.duration, True),
+            "ivp": lambda: run_solve_ivp(cfg, init, args.duration, False),
+            "batch": lambda: run_batch(cfg, init, args.duration),
+        },
+        args.repeats,
+    )
+    t_rk4, rk4_runs, y_rk4 = timed["rk4"]
+    t_zoh, zoh_runs, y_zoh = timed["zoh"]
+    t_ivp, ivp_runs, _ = timed["ivp"]
+    t_batch, batch_runs, y_batch = timed["batch"]
+    ratio = t_rk4 / t_batch
+    ratio_zoh = t_zoh / t_batch
     ratio_cont = t_ivp / t_batch
+    diff_rk4 = float(np.max(np.abs(np.asarray(y_rk4) - np.asarray(y_batch))))
     diff = float(np.max(np.abs(np.asarray(y_zoh) - np.asarray(y_batch))))
     print(f"{args.cases} cases × {args.duration:g} s, median of {args.repeats}:")
-    print(f"  solve_ivp one by one, same 1 kHz zero-order hold: {t_zoh:.2f} s -> ratio {ratio:.1f}x (target >= 50x)")
+    print(f"  scalar RK4 one by one, same scheme and steps: {t_rk4:.2f} s -> ratio {ratio:.1f}x (target >= 50x)")
+    print(f"  solve_ivp one by one, same 1 kHz zero-order hold: {t_zoh:.2f} s -> ratio {ratio_zoh:.1f}x")
     print(f"  solve_ivp one by one, torque inside the RHS (no hold): {t_ivp:.2f} s -> ratio {ratio_cont:.1f}x")
-    print(f"  batch RK4: {t_batch:.3f} s; max |final state difference| vs ZOH solve_ivp {diff:.2e}")
+    print(f"  batch RK4: {t_batch:.3f} s; max |final state difference| vs scalar RK4 {diff_rk4:.2e}, ", end="")
+    print(f"vs ZOH solve_ivp {diff:.2e}")
     rows = [
         {
             "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s, 1 kHz ZOH (target ≥ 50×)",
             "value": t_batch,
             "unit": "s",
+            "baseline": "the same RK4 as a scalar loop, per case",
+            "baseline_value": t_rk4,
+            "ratio": ratio,
+        },
+        {
+            "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s, 1 kHz ZOH",
+            "value": t_batch,
+            "unit": "s",
             "baseline": "solve_ivp per case, per control period",
             "baseline_value": t_zoh,
-            "ratio": ratio,
+            "ratio": ratio_zoh,
         },
         {
             "metric": f"closed-loop sim, {args.cases} ICs × {args.duration:g} s",
@@ -145,20 +194,23 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
     notes = [
-        f"median of {args.repeats} runs; lqr controller, section IV plant, no torque limit",
-        f"max |final state difference| batch vs ZOH solve_ivp: {diff:.2e}",
+        f"median of {args.repeats} interleaved runs; lqr controller, section IV plant, no torque limit",
+        f"max |final state difference| batch vs scalar RK4: {diff_rk4:.2e}, vs ZOH solve_ivp: {diff:.2e}",
     ]
     out = {
         "notes": notes,
         "cases": args.cases,
         "duration_s": args.duration,
         "repeats": args.repeats,
+        "scalar_rk4_s": {"median": t_rk4, "runs": rk4_runs},
         "solve_ivp_zoh_s": {"median": t_zoh, "runs": zoh_runs},
         "solve_ivp_continuous_s": {"median": t_ivp, "runs": ivp_runs},
         "batch_s": {"median": t_batch, "runs": batch_runs},
         "ratio": ratio,
+        "ratio_solve_ivp_zoh": ratio_zoh,
         "ratio_continuous": ratio_cont,
         "target_ratio": 50.0,
+        "max_final_difference_scalar_rk4": diff_rk4,
         "max_final_difference": diff,
         "full_sweep": full,
         "rows": rows,

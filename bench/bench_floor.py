@@ -8,7 +8,8 @@ Nothing runs in the loop but the absolute-deadline sleep our controller loop use
 real-time setup (SCHED_FIFO 80, mlockall, frozen GC, pinned to ``--cpu``). Its wake-up lateness
 is what the host adds before any of our code runs: every wake-up later than a period is a
 deadline that no loop on this machine could have kept, and the p99 lateness is a lower bound
-on any loop's p99 latency. ``bench_loop.py``'s figures are to be read against it.
+on any loop's p99 latency. ``bench_loop.py`` runs the same ``measure`` beside its two loops in
+the same run, with its loop's scheduling, and reports its misses and p99 lateness against it.
 """
 
 from __future__ import annotations
@@ -29,16 +30,22 @@ from acrobot_hil.config.runtime import Scheduling
 from acrobot_hil.runtime.scheduling import setup_realtime, sleep_until
 
 
-def measure(duration: float, rate: float, cpu: int | None) -> dict[str, Any]:
-    rt = setup_realtime(Scheduling(cpu=cpu))
+def measure(duration: float, rate: float, cpu: int | None, scheduling: Scheduling | None = None) -> dict[str, Any]:
+    """Wake-up lateness of a loop that only sleeps to ``t0 + k·T``; ``scheduling`` (default: real-time,
+    pinned to ``cpu``) is the real-time setup, the same one our loop applies."""
+    sched = Scheduling(cpu=cpu) if scheduling is None else scheduling
+    rt = setup_realtime(sched)
     period_ns = round(1e9 / rate)
-    n = round(duration * rate)
+    n = max(1, round(duration * rate))
+    spin_ns = round(sched.spin * 1e9)
     late = np.zeros(n, dtype=np.int64)
     try:
         t0 = time.monotonic_ns() + period_ns
         for k in range(n):
             deadline = t0 + k * period_ns
-            sleep_until(deadline)
+            sleep_until(deadline, spin_ns)
+            # No slot is skipped: after a stall, each deadline already past is one more late wake-up,
+            # as each lost slot is one more miss in bench_loop's loops.
             late[k] = time.monotonic_ns() - deadline
     finally:
         rt.restore()
@@ -53,6 +60,7 @@ def measure(duration: float, rate: float, cpu: int | None) -> dict[str, Any]:
         "lateness_max_us": float(us.max()),
         "later_than_300us": int((us > 300).sum()),
         "later_than_one_period": int((late > period_ns).sum()),
+        "misses": int((late > period_ns).sum()),  # the same count, under bench_loop's name for it
         **refused,
     }
 
@@ -69,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpu", type=int, default=0, help="CPU to pin to (-1: leave as is)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
-    if not (0 < args.duration <= 3600 and 1 <= args.rate <= 20000):
+    if not (0 < args.duration <= 3600 and 1 <= args.rate <= 20000):  # NaN fails both
         print("error: --duration must be in (0, 3600] s and --rate in [1, 20000] Hz", file=sys.stderr)
         return 2
     if args.cpu >= (os.cpu_count() or 1):

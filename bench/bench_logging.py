@@ -8,8 +8,12 @@ timing, drive status and four CAN frames (9 records per cycle). The wake-up
 jitter (actual wake-up − deadline) of every cycle is recorded; the script
 reports per-mode medians over the repeats of p50/p99/max side by side, the
 ratio of each backend's p99 to the p99 without logging, the drop count, the
-loop thread's CPU time per record, the open() time and the load average at
-start and end (the machine may be shared).
+loop thread's CPU time per record, the writer process's CPU time per record,
+the open() time and the load average at start and end (the machine may be shared).
+
+Backends: "thread", "process" (the writer process as shipped: SCHED_IDLE, a wake-up
+every 20 ms when idle) and "process-nice" (the earlier setting, for an A/B in one
+run: nice 19, a wake-up every 5 ms).
 
 Target: p99 with logging at most 10 % above p99 without.
 
@@ -18,7 +22,7 @@ run; in the results table each ratio is baseline ÷ value (off ÷ on: 1.0 = no c
 1 the writer slows the loop; the target is a ratio of at least 1/1.10 = 0.91).
 
     .venv/bin/python bench/bench_logging.py [--seconds 5] [--repeats 4] [--backends thread,process]
-        [--json out.json]
+        [--json out.json]   (also: --backends process,process-nice)
 """
 
 from __future__ import annotations
@@ -40,6 +44,21 @@ from acrobot_hil.dynamics import AcrobotModel, com_state
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
 
 PERIOD = 1e-3
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "thread": ("thread", {}),
+    "process": ("process", {}),
+    "process-nice": ("process", {"writer_idle": False, "writer_poll_s": 0.005}),
+}
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc), NaN where unreadable."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _loop(seconds: float, rec: Recorder | None, model: AcrobotModel) -> np.ndarray:
@@ -158,6 +177,7 @@ def main() -> None:
     runs: dict[str, list[dict[str, float]]] = {mode: [] for mode in modes}
     dropped = {b: 0 for b in backends}
     cpu_us: dict[str, list[float]] = {b: [] for b in backends}
+    writer_us: dict[str, list[float]] = {b: [] for b in backends}
     open_s: dict[str, list[float]] = {b: [] for b in backends}
     load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
@@ -169,15 +189,20 @@ def main() -> None:
                 else:
                     path = Path(tmp) / f"run{r}-{mode}.mcap"
                     meta = RunMetadata.collect(command="bench")
-                    opts = {"batch": args.batch, "yield_s": args.yield_us * 1e-6}
+                    backend, extra = VARIANTS[mode]
+                    opts: dict[str, Any] = {"batch": args.batch, "yield_s": args.yield_us * 1e-6, **extra}
                     t_open = time.perf_counter()
-                    rec = Recorder.open(path, meta, AcrobotConfig(), backend=mode, **opts)
+                    rec = Recorder.open(path, meta, AcrobotConfig(), backend=backend, **opts)  # type: ignore[arg-type]
                     open_s[mode].append(time.perf_counter() - t_open)
+                    writer_pid = getattr(rec, "writer_pid", None)
                     with rec:
                         c0 = time.thread_time()
+                        w0 = _cpu_s(writer_pid) if writer_pid else math.nan
                         runs[mode].append(_stats(_loop(args.seconds, rec, model)))
                         cpu = time.thread_time() - c0
+                        w1 = _cpu_s(writer_pid) if writer_pid else math.nan
                     stats = rec.stats
+                    writer_us[mode].append((w1 - w0) / max(1, stats.queued) * 1e6)
                     dropped[mode] += stats.dropped
                     # Producer CPU per record: the loop thread's CPU with logging minus the bare loop's, roughly.
                     cpu_us[mode].append(cpu / max(1, stats.queued + stats.dropped) * 1e6)
@@ -207,6 +232,9 @@ def main() -> None:
         "target_ratio": 1.10,
         "dropped": dropped,
         "loop_thread_cpu_us_per_record": {b: statistics.median(v) for b, v in cpu_us.items()},
+        "writer_process_cpu_us_per_record": {
+            b: statistics.median(v) for b, v in writer_us.items() if not any(map(math.isnan, v))
+        },
         "open_s": {b: statistics.median(v) for b, v in open_s.items()},
         "records_per_cycle": 9,
         "loadavg_start": load_start,
@@ -222,6 +250,8 @@ def main() -> None:
         "loop-thread CPU per record: "
         + ", ".join(f"{b} {v:.2f} µs" for b, v in result["loop_thread_cpu_us_per_record"].items()),
         "Recorder.open(): " + ", ".join(f"{b} {v * 1e3:.0f} ms" for b, v in result["open_s"].items()),
+        "writer-process CPU per record (during the loop): "
+        + ", ".join(f"{b} {v:.2f} µs" for b, v in result["writer_process_cpu_us_per_record"].items()),
     ]
     text = json.dumps(result)
     print(text)

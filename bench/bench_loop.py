@@ -1,22 +1,28 @@
-"""Loop jitter and SYNC→RPDO latency of `acrobot-hil run` beside an obvious baseline, in one run.
+"""Loop jitter and SYNC→RPDO latency of `acrobot-hil run` beside an obvious baseline and the host's floor.
 
     .venv/bin/python bench/bench_loop.py                 # 500 Hz and 1 kHz, 5 s each, 3 repeats
-    .venv/bin/python bench/bench_loop.py --duration 60   # the issue's target run (60 s at 1 kHz)
+    .venv/bin/python bench/bench_loop.py --duration 60 --repeats 1 --rates 1000   # the 60 s target run
 
-Both loops drive the same emulator (``firmware_sim.Emulator``, wall clock) on a python-can
-virtual bus. That bus exists inside one process only, so the emulator runs in a thread of
-the benchmark process (separate processes would need SocketCAN, absent on this kernel, or
-udp_multicast, which this project does not use): the emulator competes for the GIL with the
-loop, which makes these numbers pessimistic for a rig, where the drive is other hardware.
+Both loops drive the same emulator (``firmware_sim.Emulator``, wall clock), by default in a
+separate process behind a Unix-domain socket (``loopback_bus.py``; ``--emulator thread`` puts it
+on an in-process virtual bus instead).
 
 * ours: the service's loop (absolute deadlines with clock_nanosleep, SCHED_FIFO/mlockall/
   frozen GC where permitted, raw frames through the Transport), with the MCAP recorder on.
 * baseline, written the obvious way: the ``canopen`` library's ``Network`` with a TPDO
-  subscription callback, ``time.sleep`` pacing (relative), same controller, no recorder.
+  subscription callback, ``time.sleep`` pacing, same controller, no recorder.
+* floor: ``bench_floor.measure``, a loop that only sleeps to its deadlines, with our loop's
+  real-time setup: what the host adds before any code runs.
 
-Reported per rate: medians over repeats of wake-up jitter and SYNC→RPDO latency (p50, p99, max)
-and deadline misses (RPDO sent after the next deadline). Drive watchdogs are relaxed so a
-stall of this shared machine shows up as misses instead of ending the run.
+All three are paced on the same absolute grid t0 + k·T, and both loops treat an overrun alike:
+a wake-up more than a whole period late skips the lost slots, each a miss with its true
+lateness (wake-up minus its deadline) and no latency sample. Lateness ("jitter") is wake-up
+minus the slot's deadline; a miss is an RPDO sent after the next deadline, or a lost slot; the
+floor's miss is a wake-up more than a period late. Repeats are interleaved (ours, baseline,
+floor), so all see the same machine load; per rate the figures are medians over repeats, and
+each loop's misses and p99 lateness and latency are also given as multiples of the floor's in
+the same run (``vs_floor``; null where the floor is 0). Drive watchdogs are relaxed so a stall
+of the machine shows up as misses instead of ending the run.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import argparse
 import contextlib
 import json
 import math
+import os
 import statistics
 import struct
 import subprocess
@@ -51,6 +58,7 @@ from acrobot_hil.dynamics import JointState
 from acrobot_hil.runtime.boot import Booter
 from acrobot_hil.runtime.layout import BusLayout
 from acrobot_hil.runtime.service import RunOptions, builtin_emulator, run_service
+from acrobot_hil.runtime.stats import CycleStats
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -58,6 +66,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # through the same open_transport/can.Bus path as socketcan or pcan.
 can.interfaces.BACKENDS["loopback"] = ("loopback_bus", "LoopbackBus")
 can.util.VALID_INTERFACES = frozenset(can.util.VALID_INTERFACES | {"loopback"})  # type: ignore[attr-defined]
+
+from bench_floor import measure as measure_floor  # noqa: E402 - needs the bench folder on sys.path
 
 
 @dataclass(frozen=True)
@@ -106,8 +116,6 @@ def serve_emulator(
     rate: float, duration: float, realtime: bool, truth_frames: bool, socket_kind: str, cpu: int | None, spin: bool
 ) -> int:
     """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit)."""
-    import os
-
     from loopback_bus import LoopbackBus, listen
 
     from acrobot_hil.bus import CanTransport, TransportError
@@ -123,22 +131,27 @@ def serve_emulator(
     print(f"channel {channel}", flush=True)
     server.settimeout(30)
     conn, _ = server.accept()
-    emu = Emulator(cfg, CanTransport(LoopbackBus(channel="peer", sock=conn)))
+    transport = CanTransport(LoopbackBus(channel="peer", sock=conn))
+    emu = Emulator(cfg, transport)
     deadline = time.monotonic() + duration + 60
-    if spin:
-        # Firmware on its own core: poll the socket in a tight loop (no sleep in the kernel, so no
-        # wake-up latency), with the idle work between polls as usual.
-        while time.monotonic() < deadline:
-            try:
-                emu.step(0.0)
-            except TransportError:
-                break  # the peer closed: the run is over
+    try:
+        if spin:
+            # Firmware on its own core: poll the socket in a tight loop (no sleep in the kernel, so no
+            # wake-up latency), with the idle work between polls as usual.
+            while time.monotonic() < deadline:
+                try:
+                    emu.step(0.0)
+                except TransportError:
+                    break  # the peer closed: the run is over
+            return 0
+        emu.start()
+        while emu.last_error is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        emu.stop()
         return 0
-    emu.start()
-    while emu.last_error is None and time.monotonic() < deadline:
-        time.sleep(0.05)
-    emu.stop()
-    return 0
+    finally:
+        with contextlib.suppress(Exception):  # the peer may be gone already; nothing left to save
+            transport.close()
 
 
 def bench_config(
@@ -148,14 +161,18 @@ def bench_config(
     return with_overrides(
         cfg,
         {
-            "bus": {"cycle_rate": rate, "sync_timeout_cycles": 100000, "heartbeat_consumer_ms": 10000},
+            "bus": {"cycle_rate": rate, "sync_timeout_cycles": 65535, "heartbeat_consumer_ms": 10000},
             # A real drive sends no ground-truth frames; --no-truth-frames measures that bus.
             "emulator": {"clock": "wall", "truth_frames": truth_frames},
             "runtime": {
                 "duration": duration,
                 "pacing": "wall",
-                "tpdo_timeout_cycles": 100000,
-                "max_consecutive_misses": 100000,
+                # Boot is not measured: generous waits, so a busy machine slows it instead of failing it.
+                "boot_timeout": 10.0,
+                "sdo_timeout": 5.0,
+                "state_timeout": 5.0,
+                "tpdo_timeout_cycles": 65535,
+                "max_consecutive_misses": 65535,
                 "scheduling": {"realtime": realtime},
                 "log_frames": log_frames,
             },
@@ -163,8 +180,10 @@ def bench_config(
     )
 
 
-def summarise(jitter: np.ndarray, latency: np.ndarray, misses: int, host: np.ndarray) -> dict[str, float]:
-    """Percentiles in µs. ``host``: last TPDO in → RPDO out per cycle (NaN where a TPDO was missing)."""
+def summarise(jitter: np.ndarray, latency: np.ndarray, miss: np.ndarray, host: np.ndarray) -> dict[str, float]:
+    """Percentiles in µs over slots. ``latency``/``host``: NaN where a slot has none (a lost slot; a
+    cycle that lacked a TPDO); ``miss``: per slot, lost slots included."""
+    latency = latency[~np.isnan(latency)]
     host = host[~np.isnan(host)]
 
     def p(a: np.ndarray, q: float) -> float:
@@ -183,9 +202,20 @@ def summarise(jitter: np.ndarray, latency: np.ndarray, misses: int, host: np.nda
         "host_p50_us": p(host, 50),
         "host_p99_us": p(host, 99),
         "host_max_us": mx(host),
-        "misses": float(misses),
+        "misses": float(int(miss.sum())),
+        "lost": float(jitter.size - latency.size),
         "cycles": float(jitter.size),
     }
+
+
+def run_phase_slots(stats: CycleStats, run_cycles: int) -> int:
+    """How many recorded slots the balance phase spans: its ``run_cycles`` cycles plus the lost
+    slots among them (a lost slot has no latency: NaN, or 0 where the loop still records it so)."""
+    if run_cycles <= 0:
+        return 0
+    lat = stats.latency_s()
+    done = np.cumsum(~(np.isnan(lat) | (lat == 0.0)))
+    return min(int(np.searchsorted(done, run_cycles, side="left")) + 1, lat.size)
 
 
 def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool, plumbing: Plumbing) -> dict[str, float]:
@@ -203,11 +233,11 @@ def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool, plumbing: Plumbi
     if out.result is None:
         raise SystemExit(f"our loop did not run: {out.message}")
     st = out.result.stats
-    n = out.result.run_cycles  # the balance phase only, as for the baseline
+    n = run_phase_slots(st, out.result.run_cycles)  # the balance phase only, as for the baseline
     rec = out.recorder
     if rec is not None and rec.dropped:
         print(f"warning: the recorder dropped {rec.dropped} records", file=sys.stderr)
-    return summarise(st.jitter_s()[:n], st.latency_s()[:n], int(st.miss_flags()[:n].sum()), st.host_s()[:n])
+    return summarise(st.jitter_s()[:n], st.latency_s()[:n], st.miss_flags()[:n], st.host_s()[:n])
 
 
 def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict[str, float]:
@@ -235,35 +265,47 @@ def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict
     values: dict[int, bytes] = {}
     got = threading.Event()
     wanted = {p.cob_id for p in layout.tpdos}
-    t_in = [0.0]  # when the last TPDO of the cycle came in (canopen's notifier thread)
+    t_in = [0]  # when the last TPDO of the cycle came in (canopen's notifier thread), ns
 
     def on_tpdo(can_id: int, data: bytearray, _timestamp: float) -> None:
         values[can_id] = bytes(data)
         if wanted <= values.keys():
-            t_in[0] = time.perf_counter()
+            t_in[0] = time.monotonic_ns()
             got.set()
 
     for cob in wanted:
         network.subscribe(cob, on_tpdo)
     period = cfg.bus.cycle_period
-    n = round(cfg.runtime.duration / period)
-    jitter = np.zeros(n)
-    latency = np.zeros(n)
-    host = np.full(n, np.nan)
-    misses = 0
-    hb_next = 0.0
+    period_ns = round(period * 1e9)
+    n = max(1, round(cfg.runtime.duration / period))  # cycles to run, as our loop's duration_cycles
+    # Per slot on the grid (lost slots included, as in our loop's statistics); NaN: no sample.
+    jitter: list[float] = []
+    latency: list[float] = []
+    host: list[float] = []
+    miss: list[bool] = []
+    hb_next = 0
     d1, d2, e1 = (p.cob_id for p in layout.tpdos)
     rpdo = layout.drive_rpdo1.cob_id
-    # The obvious pacing: after each cycle's work, sleep for what is left of the period.
-    t_next = time.perf_counter() + period
-    for k in range(n):
-        time.sleep(max(0.0, t_next - time.perf_counter()))
-        wake = time.perf_counter()
-        jitter[k] = wake - t_next
-        deadline = t_next
+    # The obvious sleep (time.sleep), but to the same absolute grid t0 + k·T as our loop, with the
+    # same overrun rule: a wake-up whole periods late skips those slots, each a miss.
+    t0 = time.monotonic_ns() + period_ns
+    k = 0
+    for cycle in range(n):
+        deadline = t0 + k * period_ns
+        time.sleep(max(0.0, (deadline - time.monotonic_ns()) / 1e9))
+        wake = time.monotonic_ns()
+        late_slots = (wake - deadline) // period_ns
+        for j in range(late_slots):
+            jitter.append((wake - deadline - j * period_ns) / 1e9)
+            latency.append(math.nan)
+            host.append(math.nan)
+            miss.append(True)
+        k += late_slots
+        deadline += late_slots * period_ns
+        jitter.append((wake - deadline) / 1e9)
         values.clear()
         got.clear()
-        t_sync = time.perf_counter()  # before the call, as in our loop: the frame leaves inside it
+        t_sync = time.monotonic_ns()  # before the call, as in our loop: the frame leaves inside it
         network.sync.transmit()
         got.wait(0.6 * period)
         tau = 0.0
@@ -278,18 +320,16 @@ def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict
                 sc.encoder_speed_to_rad_s(vel_p),
                 sc.drive_velocity_to_rad_s(vel_a),
             )
-            tau = max(-cfg.limits.torque, min(cfg.limits.torque, ctrl.torque(state, k * period)))
+            tau = max(-cfg.limits.torque, min(cfg.limits.torque, ctrl.torque(state, cycle * period)))
         network.send_message(rpdo, struct.pack("<Hh", 0x000F, sc.torque_to_permille(tau)))
-        t_rpdo = time.perf_counter()
-        latency[k] = t_rpdo - t_sync
-        if complete:
-            host[k] = t_rpdo - t_in[0]
-        if t_rpdo > deadline + period:
-            misses += 1
+        t_rpdo = time.monotonic_ns()
+        latency.append((t_rpdo - t_sync) / 1e9)
+        host.append((t_rpdo - t_in[0]) / 1e9 if complete else math.nan)
+        miss.append(t_rpdo > deadline + period_ns)
         if wake >= hb_next:
             network.send_message(0x700 + cfg.bus.controller_node_id, b"\x05")
-            hb_next = wake + 0.1
-        t_next = wake + period  # relative: each cycle's lateness is forgiven, never caught up
+            hb_next = wake + 100_000_000
+        k += 1
     network.send_message(rpdo, struct.pack("<Hh", CONTROLWORD[Command.DISABLE_VOLTAGE], 0))
     network.sync.transmit()
     network.disconnect()
@@ -299,11 +339,115 @@ def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict
         emu_t.close()
     if child is not None:
         child.close()
-    return summarise(jitter, latency, misses, host)
+    return summarise(np.array(jitter), np.array(latency), np.array(miss, dtype=bool), np.array(host))
 
 
 def median_of(runs: list[dict[str, float]]) -> dict[str, float]:
-    return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+    """Per key, the median over repeats of the finite values (NaN where none is)."""
+    out = {}
+    for k in runs[0]:
+        vals = [r[k] for r in runs if isinstance(r[k], int | float) and math.isfinite(r[k])]
+        out[k] = statistics.median(vals) if vals else math.nan
+    return out
+
+
+def floor_summary(f: dict[str, Any]) -> dict[str, float]:
+    """The floor's figures under the loops' names: lateness is their jitter, a miss a late wake-up."""
+    return {
+        "lateness_p50_us": float(f["lateness_p50_us"]),
+        "lateness_p99_us": float(f["lateness_p99_us"]),
+        "lateness_max_us": float(f["lateness_max_us"]),
+        "misses": float(f["misses"]),
+    }
+
+
+def multiple(value: float, floor: float) -> float | None:
+    """``value`` as a multiple of the floor's; None (n/a) where the floor is 0 or either is not finite."""
+    if not (math.isfinite(value) and math.isfinite(floor)) or floor == 0:
+        return None
+    return value / floor
+
+
+def vs_floor(loop: dict[str, float], floor: dict[str, float]) -> dict[str, float | None]:
+    return {
+        "misses_x_floor": multiple(loop["misses"], floor["misses"]),
+        "lateness_p99_x_floor": multiple(loop["jitter_p99_us"], floor["lateness_p99_us"]),
+        "latency_p99_x_floor": multiple(loop["latency_p99_us"], floor["lateness_p99_us"]),
+    }
+
+
+LABELS = {
+    "jitter": ("wake-up lateness", "µs"),
+    "latency": ("SYNC→RPDO latency", "µs"),
+    "host": ("last TPDO in→RPDO out (the controller host's share)", "µs"),
+}
+BASELINE = "canopen Network + PDO callback + time.sleep, same grid"
+FLOOR = "host floor (bench_floor loop, same run)"
+
+
+def table_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """Rows for run_all: ours beside the baseline, then each loop beside the floor.
+
+    ratio = reference ÷ value as everywhere in results.md: against the baseline above 1 means ours
+    is better; against the floor it is at most about 1 (1 = as good as the host allows)."""
+    rows: list[dict[str, Any]] = []
+    for rate, r in result["rates"].items():
+        ours, base, floor = r["ours"], r["baseline"], r.get("floor")
+        for kind, (label, unit) in LABELS.items():
+            for stat in ("p50", "p99", "max"):
+                key = f"{kind}_{stat}_us"
+                rows.append(_row(f"{rate} Hz loop, {label} {stat}", ours[key], unit, BASELINE, base[key]))
+        rows.append(_row(f"{rate} Hz loop, deadline misses", ours["misses"], "", BASELINE, base["misses"]))
+        if floor is None:
+            continue
+        for name, loop in (("ours", ours), ("baseline", base)):
+            rows.append(
+                _row(
+                    f"{rate} Hz loop ({name}), wake-up lateness p99",
+                    loop["jitter_p99_us"],
+                    "µs",
+                    FLOOR,
+                    floor["lateness_p99_us"],
+                )
+            )
+            rows.append(_row(f"{rate} Hz loop ({name}), deadline misses", loop["misses"], "", FLOOR, floor["misses"]))
+    return rows
+
+
+def _row(metric: str, value: float, unit: str, baseline: str, base: float) -> dict[str, Any]:
+    ratio = multiple(base, value)
+    return {
+        "metric": metric,
+        "value": value,
+        "unit": unit,
+        "baseline": baseline,
+        "baseline_value": base,
+        "ratio": ratio,
+    }
+
+
+def _json_safe(v: Any) -> Any:
+    """NaN/inf are not JSON: written as null (n/a)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+def parse_rates(text: str) -> list[float]:
+    rates = []
+    for part in text.split(","):
+        try:
+            r = float(part)
+        except ValueError:
+            raise ValueError(f"--rates: {part!r} is not a number") from None
+        if not 1.0 <= r <= 10000.0:  # NaN fails too
+            raise ValueError(f"--rates: {part!r} must be in [1, 10000] Hz")
+        rates.append(r)
+    return rates
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -329,11 +473,25 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--serve-emulator", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    loop_cpu, _, emu_cpu = args.cpus.partition(",")
-    plumbing = Plumbing(args.socket, int(loop_cpu) if loop_cpu else None, int(emu_cpu) if emu_cpu else None)
+    try:
+        loop_cpu, _, emu_cpu = args.cpus.partition(",")
+        try:
+            cpus = (int(loop_cpu) if loop_cpu else None, int(emu_cpu) if emu_cpu else None)
+        except ValueError:
+            raise ValueError(f"--cpus: {args.cpus!r} must be LOOP,EMULATOR CPU numbers, e.g. 0,1") from None
+        if any(c is not None and not 0 <= c < (os.cpu_count() or 1) for c in cpus):
+            raise ValueError(f"--cpus: {args.cpus!r}: this machine has CPUs 0 to {(os.cpu_count() or 1) - 1}")
+        plumbing = Plumbing(args.socket, *cpus)
+        rates = parse_rates(args.rates)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if not (0 < args.duration <= 3600 and 1 <= args.repeats <= 100):
+        print("error: --duration must be in (0, 3600] s and --repeats in [1, 100]", file=sys.stderr)
+        return 2
     if args.serve_emulator:
         return serve_emulator(
-            float(args.rates),
+            rates[0],
             args.duration,
             not args.no_realtime,
             not args.no_truth_frames,
@@ -354,18 +512,22 @@ def main(argv: list[str] | None = None) -> int:
         "rates": {},
     }
     with tempfile.TemporaryDirectory() as tmp:
-        for rate in (float(r) for r in args.rates.split(",")):
+        for rate in rates:
             cfg = bench_config(
                 rate, args.duration, not args.no_realtime, not args.no_log_frames, not args.no_truth_frames
             )
             if plumbing.loop_cpu is not None or plumbing.spin:
-                sched = {"cpu": plumbing.loop_cpu, "poll_tpdos": plumbing.spin}
-                cfg = with_overrides(cfg, {"runtime": {"scheduling": sched}})
-            ours, base = [], []
-            for _ in range(args.repeats):  # interleaved, so both see the same machine load
+                pin = {"cpu": plumbing.loop_cpu, "poll_tpdos": plumbing.spin}
+                cfg = with_overrides(cfg, {"runtime": {"scheduling": pin}})
+            ours, base, floor = [], [], []
+            sched = cfg.runtime.scheduling
+            for _ in range(args.repeats):  # interleaved, so all three see the same machine load
                 ours.append(run_ours(cfg, Path(tmp), separate, plumbing))
                 base.append(run_baseline(cfg, separate, plumbing))
-            results["rates"][str(int(rate))] = {"ours": median_of(ours), "baseline": median_of(base)}
+                floor.append(floor_summary(measure_floor(args.duration, rate, sched.cpu, sched)))
+            r: dict[str, Any] = {"ours": median_of(ours), "baseline": median_of(base), "floor": median_of(floor)}
+            r["vs_floor"] = {"ours": vs_floor(r["ours"], r["floor"]), "baseline": vs_floor(r["baseline"], r["floor"])}
+            results["rates"][f"{rate:g}"] = r
     where = f"separate process, {plumbing.socket} socket" if separate else "in-process thread, virtual bus"
     print(f"loop benchmark: {args.duration:g} s per run, median of {args.repeats} repeats (emulator: {where})")
     cols = ("jit p50", "jit p99", "jit max", "lat p50", "lat p99", "lat max")
@@ -377,12 +539,33 @@ def main(argv: list[str] | None = None) -> int:
                 f"{rate:>6} {name:<9} {m['jitter_p50_us']:8.0f} {m['jitter_p99_us']:8.0f} {m['jitter_max_us']:8.0f} "
                 f"{m['latency_p50_us']:8.0f} {m['latency_p99_us']:8.0f} {m['latency_max_us']:8.0f} {m['misses']:7.0f}"
             )
-        ratio = r["baseline"]["latency_p99_us"] / r["ours"]["latency_p99_us"]
-        print(f"{rate:>6} p99 latency baseline/ours = {ratio:.2f}; all times in µs")
+        f = r["floor"]
+        print(
+            f"{rate:>6} {'floor':<9} {f['lateness_p50_us']:8.0f} {f['lateness_p99_us']:8.0f} "
+            f"{f['lateness_max_us']:8.0f} {'':>8} {'':>8} {'':>8} {f['misses']:7.0f}"
+        )
+        for name in ("ours", "baseline"):
+            v = r["vs_floor"][name]
+            print(
+                f"{rate:>6} {name} vs floor: misses ×{_fmt_x(v['misses_x_floor'])}, "
+                f"p99 lateness ×{_fmt_x(v['lateness_p99_x_floor'])}, p99 latency ×{_fmt_x(v['latency_p99_x_floor'])}"
+            )
+    print("all times in µs; × = multiple of the floor's figure in the same run (n/a: the floor's is 0)")
+    results["rows"] = table_rows(results)
+    where_note = f"separate process, {plumbing.socket} socket" if separate else "in-process thread, virtual bus"
+    results["notes"] = [
+        f"{args.duration:g} s per run, median of {args.repeats} interleaved repeats (ours, baseline, floor); "
+        f"emulator: {where_note}; cpus {args.cpus or 'unpinned'}; spin {args.spin}",
+        "all three paced on the same absolute grid; lost slots count as misses with their true lateness",
+    ]
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(results, indent=2))
+    args.json.write_text(json.dumps(_json_safe(results), indent=2))
     print(f"json: {args.json}")
     return 0
+
+
+def _fmt_x(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.2f}"
 
 
 if __name__ == "__main__":

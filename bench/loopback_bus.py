@@ -57,7 +57,7 @@ def listen(kind: str) -> tuple[socket.socket, str]:
     return server, channel
 
 
-class LoopbackBus(can.BusABC):  # type: ignore[misc]
+class LoopbackBus(can.BusABC):
     """``channel`` = "unix:NAME" or "127.0.0.1:PORT" to connect, or an already connected socket via ``sock``."""
 
     def __init__(self, channel: Any = None, sock: socket.socket | None = None, **kwargs: Any) -> None:

@@ -1,6 +1,12 @@
 """Run every benchmark of the project in one go; write bench/results.json and bench/results.md.
 
 Usage: .venv/bin/python bench/run_all.py [--only NAME ...] [--extra NAME='ARGS'] [--timeout S] [--render]
+       .venv/bin/python bench/run_all.py --quick [--out DIR]     # smoke run, tiny durations, into bench/out/quick
+
+The full run regenerates every figure of the README's benchmark table in one run (about 30 minutes
+on the project's 2-core VM, most of it bench_analysis.py's one-hour log); run it on a quiet machine.
+``--quick`` runs each script in its quickest mode (a few seconds each): it checks that everything
+runs and writes its keys, and its figures mean nothing (results.md says so).
 
 Each benchmark is its own script, run as a subprocess (a fresh interpreter, so one cannot warm
 or slow another) with ``--json FILE``; a script without that option is rerun without it and
@@ -31,13 +37,26 @@ from typing import Any
 
 HERE = Path(__file__).resolve().parent
 BENCHES: dict[str, tuple[str, str]] = {
-    "floor": ("bench_floor.py", "the machine's own wake-up floor for a 1 kHz loop"),
+    "floor": ("bench_floor.py", "the machine's own wake-up floor for a 1 kHz loop, 60 s"),
     "control": ("bench_control.py", "control-law evaluation time"),
-    "batch": ("bench_batch.py", "batch simulation vs solve_ivp"),
-    "loop": ("bench_loop.py", "loop jitter and latency at 500 Hz and 1 kHz"),
+    "batch": ("bench_batch.py", "batch simulation vs the scalar RK4 loop and solve_ivp"),
+    "loop": ("bench_loop.py", "loop jitter and latency at 500 Hz and 1 kHz, beside the host floor"),
+    "loop60": ("bench_loop.py", "the 60 s 1 kHz target run, beside the host floor"),
     "logging": ("bench_logging.py", "logging overhead"),
     "analysis": ("bench_analysis.py", "analysis speed"),
 }
+# Arguments of the full run (what the README's table is), then of --quick (seconds, not minutes).
+ARGS: dict[str, list[str]] = {"loop60": ["--duration", "60", "--repeats", "1", "--rates", "1000"]}
+QUICK: dict[str, list[str]] = {
+    "floor": ["--duration", "0.2"],
+    "control": ["--rounds", "3"],
+    "batch": ["--cases", "8", "--duration", "0.005", "--repeats", "1", "--no-full-sweep"],
+    "loop": ["--duration", "0.1", "--repeats", "1", "--rates", "500"],
+    "loop60": ["--duration", "0.1", "--repeats", "1", "--rates", "1000", "--emulator", "thread"],
+    "logging": ["--seconds", "0.2", "--repeats", "1"],
+    "analysis": ["--seconds", "4", "--runs", "1", "--baseline-runs", "1"],
+}
+QUICK_NOTE = "QUICK SMOKE RUN (run_all.py --quick): tiny durations, the figures mean nothing"
 
 
 def machine() -> dict[str, Any]:
@@ -97,7 +116,9 @@ def run_one(script: Path, extra: list[str], timeout: float) -> dict[str, Any]:
 
 RATIO = (
     "ratio = baseline ÷ median. Every figure is a cost (time, jitter, latency, misses), so above 1 the "
-    "measured code beats its baseline; where the baseline is a target, above 1 the target is met."
+    "measured code beats its baseline; where the baseline is a target, above 1 the target is met; where it "
+    "is the host floor (a loop that only sleeps, same run), 1 is as good as this host allows and 0 means the "
+    "floor had none (of misses) where the loop had some. Blank or n/a: the median is 0."
 )
 LOOP_BASELINE = "canopen Network + PDO callback + time.sleep"
 LOOP_LABELS = {
@@ -113,6 +134,8 @@ Row = tuple[str, str, str, str]
 
 
 def _fmt(v: Any) -> str:
+    if v is None:
+        return "n/a"
     if isinstance(v, float):
         return f"{v:.4g}"
     return str(v)
@@ -209,7 +232,7 @@ def rows_of(name: str, result: Any) -> list[Row]:
         return []
     if isinstance(result.get("rows"), list):
         return _explicit(result["rows"])
-    if name == "loop" and isinstance(result.get("rates"), dict):
+    if name in ("loop", "loop60") and isinstance(result.get("rates"), dict):
         return _loop_rows(result)
     rows = _script_rows(name, result) if name in BENCHES else None
     if rows is not None:
@@ -228,7 +251,8 @@ def notes_of(result: Any) -> list[str]:
 
 def markdown(report: dict[str, Any]) -> str:
     m = report["machine"]
-    lines = [
+    lines = [f"**{QUICK_NOTE}.**", ""] if report.get("quick") else []
+    lines += [
         f"Benchmarks run {report['started_utc']} on {m['cpu']}, {m['cores']} cores, {m['os']}, "
         f"Python {m['python']}, numpy {m['numpy']}; load average {report['load_before'][0]:.2f} before, "
         f"{report['load_after'][0]:.2f} after (the machine may be shared).",
@@ -247,6 +271,8 @@ def markdown(report: dict[str, Any]) -> str:
             continue
         for metric, value, base, ratio in rows_of(name, b["result"]):
             lines.append(f"| {name} | {metric} | {value} | {base} | {ratio} |")
+        if "args" in b:
+            notes.append(f"- {name}: `bench/{BENCHES[name][0]} {' '.join(b['args'])}`, {b['wall_s']:.0f} s")
         notes += [f"- {name}: {n}" for n in notes_of(b["result"])]
     lines += ["", RATIO]
     if notes:
@@ -259,9 +285,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="*", choices=list(BENCHES), default=None)
     ap.add_argument("--extra", action="append", default=[], help="NAME='ARGS' passed to one benchmark")
     ap.add_argument("--timeout", type=float, default=1800.0, help="per benchmark (s)")
-    ap.add_argument("--out", type=Path, default=HERE)
+    ap.add_argument("--out", type=Path, default=None, help="where results.json/.md go (default bench/)")
     ap.add_argument("--render", action="store_true", help="only re-render results.md from results.json")
+    ap.add_argument("--quick", action="store_true", help="smoke run: each script in its quickest mode")
     args = ap.parse_args(argv)
+    if not (args.timeout > 0):  # NaN too
+        ap.error("--timeout must be a positive number of seconds")
+    if args.out is None:
+        # A smoke run must never overwrite the real results.
+        args.out = HERE / "out" / "quick" if args.quick else HERE
     if args.render:
         md = markdown(json.loads((args.out / "results.json").read_text()))
         (args.out / "results.md").write_text(md)
@@ -277,10 +309,11 @@ def main(argv: list[str] | None = None) -> int:
         "started_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": machine(),
         "load_before": os.getloadavg(),
+        "quick": args.quick,
         "benches": {},
     }
     previous = args.out / "results.json"
-    if args.only and previous.exists():
+    if args.only and previous.exists() and not args.quick:
         # --only refreshes some benchmarks: the others keep their results, tagged with their own run.
         try:
             old = json.loads(previous.read_text())
@@ -296,11 +329,14 @@ def main(argv: list[str] | None = None) -> int:
             report["benches"][name] = {"status": "missing", "script": script.name}
             print(f"{name}: {script.name} missing", flush=True)
             continue
-        print(f"{name}: running {script.name} {' '.join(extra.get(name, []))}", flush=True)
-        report["benches"][name] = run_one(script, extra.get(name, []), args.timeout)
+        bench_args = (QUICK if args.quick else ARGS).get(name, []) + extra.get(name, [])
+        print(f"{name}: running {script.name} {' '.join(bench_args)}", flush=True)
+        report["benches"][name] = run_one(script, bench_args, args.timeout)
+        report["benches"][name]["args"] = bench_args
         report["benches"][name]["run_utc"] = report["started_utc"]
         print(f"{name}: {report['benches'][name]['status']} in {report['benches'][name]['wall_s']:.0f} s", flush=True)
     report["load_after"] = os.getloadavg()
+    report["wall_s"] = sum(b.get("wall_s", 0.0) for n, b in report["benches"].items() if n in (args.only or BENCHES))
     report["ratio_definition"] = RATIO
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(report, indent=2) + "\n")

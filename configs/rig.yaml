@@ -10,7 +10,7 @@ plant:                    # the controller's model of your Acrobot
   g: 9.81
 
 controller:
-  kind: lqr               # the largest measured basin on the section IV plant (see README)
+  kind: lqr               # best robustness score; the largest measured basin is mpc's (README, Evidence)
 
 limits:
   torque: 150.0           # |tau_a| clamp (N·m): what your drive and gearbox take

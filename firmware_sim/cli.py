@@ -4,17 +4,21 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 import threading
-from typing import Any
+from typing import Any, NoReturn
 
+from acrobot_hil import __version__, exit_codes
 from acrobot_hil.bus import TransportError, open_transport
 from acrobot_hil.canopen.od import OdError
 from acrobot_hil.config import ConfigError, load_config, parse_config
+from acrobot_hil.config.defaults import ConfigSource, default_config_source
 from acrobot_hil.config.models import AcrobotConfig
 
-EPILOG = """\
+EPILOG = (
+    """\
 fault injection (seeded with --seed; times are plant seconds after the drive first enables operation):
   --drop-fraction F      drop fraction F of the PDOs, both directions
   --corrupt-fraction F   flip one data bit in fraction F of the PDOs, both directions
@@ -26,32 +30,67 @@ fault injection (seeded with --seed; times are plant seconds after the drive fir
 
 ground truth: COB-IDs 0x7A0 (theta_p, theta_a float32 rad), 0x7A1 (omega_p, omega_a float32 rad/s),
 0x7A2 (tau applied float32 N*m, SYNC count uint32) after each SYNC's TPDOs (--no-truth turns them off).
+
+exit codes (acrobot-hil and firmware-sim):
 """
+    + exit_codes.table_text()
+    + "\n"
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one ``error: ...`` line (argparse's default adds the usage above it)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"error: {message}", file=sys.stderr)
+        sys.exit(exit_codes.USAGE)
+
+
+def _number(text: str) -> float:
+    """A finite float: nan and inf are input errors, not durations or fractions."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="firmware-sim",
         description="Emulated CiA-402 drive (CST) and CiA-406 encoder with the Acrobot physics behind them.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", help="YAML config (bus, emulator, plant sections); default: built-in defaults")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    p.add_argument(
+        "--config",
+        help="YAML config (bus, emulator, plant sections); default: configs/paper.yaml here, else the packaged copy",
+    )
     p.add_argument("--interface", help="python-can interface (socketcan, virtual, pcan, ...); default: bus.interface")
     p.add_argument("--iface", "--channel", dest="channel", help="channel, e.g. vcan0; default: bus.channel")
-    p.add_argument("--bitrate", type=int, help="bit rate for interfaces that need one")
+    p.add_argument("--bitrate", type=_integer, help="bit rate for interfaces that need one")
     p.add_argument("--clock", choices=["lockstep", "wall"], help="plant clock mode; default: emulator.clock")
-    p.add_argument("--duration", type=float, help="exit after this many seconds (default: until SIGINT/SIGTERM)")
-    p.add_argument("--seed", type=int, help="fault-injection seed")
-    p.add_argument("--drop-fraction", type=float)
-    p.add_argument("--corrupt-fraction", type=float)
-    p.add_argument("--delay-fraction", type=float)
-    p.add_argument("--delay-ms", type=float)
-    p.add_argument("--stop-sync-after", type=int)
-    p.add_argument("--encoder-glitch-at", type=float)
-    p.add_argument("--encoder-glitch-counts", type=int)
-    p.add_argument("--overcurrent-at", type=float)
-    p.add_argument("--heartbeat-loss-at", type=float)
+    p.add_argument("--duration", type=_number, help="exit after this many seconds (default: until SIGINT/SIGTERM)")
+    p.add_argument("--seed", type=_integer, help="fault-injection seed")
+    p.add_argument("--drop-fraction", type=_number)
+    p.add_argument("--corrupt-fraction", type=_number)
+    p.add_argument("--delay-fraction", type=_number)
+    p.add_argument("--delay-ms", type=_number)
+    p.add_argument("--stop-sync-after", type=_integer)
+    p.add_argument("--encoder-glitch-at", type=_number)
+    p.add_argument("--encoder-glitch-counts", type=_integer)
+    p.add_argument("--overcurrent-at", type=_number)
+    p.add_argument("--heartbeat-loss-at", type=_number)
     p.add_argument("--no-truth", action="store_true", help="do not publish ground-truth frames")
     return p
 
@@ -70,9 +109,14 @@ _FAULT_ARGS = (
 )
 
 
+def config_source(args: argparse.Namespace) -> ConfigSource:
+    """--config, else configs/paper.yaml in this folder, else the packaged copy (as `acrobot-hil` does)."""
+    return default_config_source(args.config)
+
+
 def resolve_config(args: argparse.Namespace) -> AcrobotConfig:
     """The config file with the command-line overrides applied and validated (raises ConfigError)."""
-    cfg = load_config(args.config) if args.config else AcrobotConfig()
+    cfg = load_config(config_source(args).path)
     data: dict[str, Any] = cfg.model_dump(mode="json")
     bus, emu = data["bus"], data["emulator"]
     for key, value in (("interface", args.interface), ("channel", args.channel), ("bitrate", args.bitrate)):
@@ -93,26 +137,27 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.duration is not None and args.duration <= 0:
         print("error: --duration must be positive", file=sys.stderr)
-        return 2
+        return exit_codes.USAGE
     try:
         cfg = resolve_config(args)
     except ConfigError as err:
         for line in str(err).splitlines():
             print(f"error: {line}", file=sys.stderr)
-        return 2
+        return exit_codes.USAGE
     from firmware_sim.emulator import Emulator  # after argument checks: --help stays fast
 
+    print(config_source(args).line(), file=sys.stderr, flush=True)
     try:
         transport = open_transport(cfg.bus.interface, cfg.bus.channel, cfg.bus.bitrate)
     except TransportError as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
+        return exit_codes.BOOT  # as `acrobot-hil run`: the bus, not the input, failed
     try:
         emu = Emulator(cfg, transport)
     except OdError as err:
         transport.close()
         print(f"error: {err}", file=sys.stderr)
-        return 2
+        return exit_codes.USAGE
     done = threading.Event()
 
     def _on_signal(signum: int, frame: object) -> None:
@@ -133,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
         emu.stop()
         transport.close()
     print(json.dumps(emu.stats(), sort_keys=True), file=sys.stderr)
-    return 0
+    return exit_codes.OK
 
 
 if __name__ == "__main__":

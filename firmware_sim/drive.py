@@ -84,6 +84,9 @@ class Cia402Drive(Node):
         self.before_torque_change: Callable[[], None] | None = None
         self._demand = 0.0  # torque demand (N·m) held over the next cycle
         self.measured_torque = 0.0  # torque that acted over the last cycle (set by the emulator at SYNC)
+        # Fault injection (faults.torque_actual_at): 0x6077 reports this raw value from then on, while the
+        # torque applied to the plant (and the truth frames) stay what they are: a broken torque sensor.
+        self.torque_actual_override: int | None = None
         self.limit_active = False
         self.error_code = 0
         self.error_register = 0
@@ -108,6 +111,7 @@ class Cia402Drive(Node):
         h[Obj.CONTROLWORD] = self._controlword_hook
         h[Obj.MODES_OF_OPERATION] = self._mode_hook
         h[Obj.RPDO_COMM] = self._rpdo1_comm_hook
+        h[Obj.MAX_TORQUE] = self._max_torque_hook
 
     @property
     def demand(self) -> float:
@@ -166,6 +170,13 @@ class Cia402Drive(Node):
         if value != Mode.NO_MODE and value not in SUPPORTED_MODES:
             raise SdoRefusedError(SdoAbortCode.INVALID_VALUE)  # 0x6061 keeps showing the active mode
         self.store.set(Obj.MODES_DISPLAY, 0, value)
+
+    def _max_torque_hook(self, index: int, sub: int, value: Value) -> None:
+        # Like a real drive, 0x6072 cannot be raised past the hardware's own rating, whoever writes it
+        # (SDO or a PDO mapping it): the configured limit is the host's business, this one the drive's.
+        assert isinstance(value, int)
+        if self.scaling.permille_to_torque(value) > self.emu.peak_torque * (1.0 + 1e-12):
+            raise SdoRefusedError(SdoAbortCode.INVALID_VALUE)  # 0x06090030 value range exceeded
 
     def _rpdo1_comm_hook(self, index: int, sub: int, value: Value) -> None:
         self.pdo._comm_hook(index, sub, value)
@@ -303,10 +314,11 @@ class Cia402Drive(Node):
         s, sc = self.plant.state, self.scaling
         tau = self.measured_torque
         rated_current = self.store.get_int(Obj.RATED_CURRENT) / 1000.0 or 1.0
+        override = self.torque_actual_override
         self._sample = (
             sc.rad_to_drive_counts(s.theta_a),
             sc.rad_s_to_drive_velocity(s.omega_a),
-            sc.torque_to_permille(tau),
+            sc.torque_to_permille(tau) if override is None else override,
             max(-32768, min(32767, round(tau / self.motor.kt_joint / rated_current * 1000.0))),
         )
 

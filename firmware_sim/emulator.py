@@ -3,9 +3,10 @@
 Clock modes
 -----------
 ``lockstep``: the plant advances exactly one communication period (0x1006, default the bus
-cycle period) per SYNC received, with RK4 sub-steps of ``emulator.step``, and *then* both
-nodes sample it. Nothing depends on the machine's speed, so a lockstep run is a deterministic
-function of the frames received.
+cycle period) per SYNC received, with RK4 sub-steps of ``emulator.step`` (at most
+``plant.MAX_SUBSTEPS_PER_ADVANCE`` of them, so one SYNC's work is bounded whatever the period),
+and *then* both nodes sample it. Nothing depends on the machine's speed, so a lockstep run is
+a deterministic function of the frames received.
 
 ``wall``: the plant follows the wall clock on a fixed grid of ticks, one per RK4 sub-step h
 (``emulator.step``): tick n is at wall time w0 + n·h and plant time n·h, w0 = the release
@@ -22,11 +23,12 @@ function of the frames received.
   is the torque over the step that ended at tick j.
 * Ticks are therefore fixed as soon as the last input change is known, and the emulator
   computes them *ahead*, in idle time (``idle``: slices of ~50 µs between frames, so a frame
-  waits at most one slice): after SYNC k up to the nominal next SYNC (arrival + 0x1006 period)
-  plus two leads, and always at least a lead ahead of now (lead = max(h, period/10); when it has
-  to wake up for that, it computes three leads ahead), so a late SYNC finds its ticks ready
-  too. Two leads, not one: the wake-up for more idle work then falls a lead after the nominal
-  SYNC instead of on it, where it would delay the reply to an on-time SYNC by a slice.
+  waits at most one slice): after SYNC k up to the nominal next SYNC (arrival + 0x1006 period,
+  the period capped at 100 ms) plus two leads, and always at least a lead ahead of now
+  (lead = max(h, period/10); when it has to wake up for that, it computes three leads ahead),
+  so a late SYNC finds its ticks ready too. Two leads, not one: the wake-up for more idle work
+  then falls a lead after the nominal SYNC instead of on it, where it would delay the reply to
+  an on-time SYNC by a slice.
   A SYNC then only picks tick j; the ticks after j+1, computed with the old input, are
   dropped. If tick j+1 is not computed yet (a SYNC later than the lead, no idle time)
   the SYNC handler integrates the missing ticks itself (``counters.sync_substeps`` counts them).
@@ -82,12 +84,13 @@ from firmware_sim.drive import Cia402Drive
 from firmware_sim.encoder import EncoderNode
 from firmware_sim.faults import FaultInjector
 from firmware_sim.motor import Motor
-from firmware_sim.node import Node
+from firmware_sim.node import COMM_CYCLE_MAX_US, Node
 from firmware_sim.plant import Plant
 from firmware_sim.ticks import TickIntegrator
 
 _CHUNK_LEADS = 3  # idle work, once woken, runs this many leads ahead of now
 _SYNC_LEADS = 2  # after a SYNC, idle work runs this many leads past the nominal next one
+_RX_RETRY_S = 0.01  # pause after a failed receive; the watchdogs still run on every retry
 _F2 = struct.Struct("<ff")
 _TRUTH_TAU = struct.Struct("<fL")
 
@@ -113,6 +116,7 @@ class EmulatorCounters:
     unknown_cob_id: int = 0  # not a CANopen function this network uses
     foreign: int = 0  # normal traffic of other nodes (their heartbeats, SDOs, PDOs): ignored
     tx_errors: int = 0
+    rx_errors: int = 0  # receives that raised TransportError (the watchdogs ran regardless)
     internal_errors: int = 0
     sync_substeps: int = 0  # wall mode: RK4 sub-steps integrated inside SYNC handlers (not ahead of time)
 
@@ -235,21 +239,49 @@ class Emulator:
             try:
                 self.step(self._wait_budget(0.0005))
             except TransportError as err:
+                # step() has already run the watchdogs for this iteration (its finally): a dead bus
+                # (peer gone, socket closed) never stops the torque cut.
                 self.last_error = str(err)
-                self.counters.tx_errors += 1
-                time.sleep(0.01)  # a failed bus read must not spin
+                self._pause_working(_RX_RETRY_S)  # a failed bus read must not spin
             except Exception as err:  # never let the emulator thread die silently with torque on
                 self._internal_error(err)
-                time.sleep(0.01)
+                self._pause_working(_RX_RETRY_S)
+
+    def _pause_working(self, seconds: float) -> None:
+        """Wait ``seconds`` without receiving, but with the time-driven work going on: watchdogs and
+        heartbeats (``poll``) and, in wall mode, the plant's ticks (``idle``). A plain sleep here let the
+        wall-clock plant fall a whole watchdog time behind, so the torque cut itself first had to
+        integrate that backlog (0.6 s of CPU seen after a SIGKILLed peer)."""
+        end = time.monotonic() + seconds
+        while not self._stop.is_set():
+            self.poll()
+            done = self.idle()
+            left = end - time.monotonic()
+            if left <= 0.0:
+                return
+            if not done:  # nothing computable now: sleep until idle work is due (never spin)
+                self._stop.wait(min(left, max(1e-4, self._wait_budget(0.0005))))
 
     def step(self, timeout: float) -> bool:
         """Receive at most one frame (waiting up to ``timeout`` s), process it, poll, then one slice of
-        idle work. True if a frame came."""
-        msg = self.transport.recv(timeout)
-        if msg is not None:
-            self.process_frame(msg)
-        self.poll()
-        self.idle()
+        idle work. True if a frame came.
+
+        ``poll`` (heartbeats, watchdogs, the torque cut they cause) runs even when the receive raises
+        ``TransportError``, which then propagates (counted in ``counters.rx_errors``): the drive's
+        safety reactions never depend on the bus still delivering frames.
+        """
+        msg: can.Message | None = None
+        try:
+            msg = self.transport.recv(timeout)
+        except TransportError:
+            self.counters.rx_errors += 1
+            raise
+        else:
+            if msg is not None:
+                self.process_frame(msg)  # never raises
+        finally:
+            self.poll()
+            self.idle()
         return msg is not None
 
     # ---- time --------------------------------------------------------------------------------------------
@@ -259,7 +291,10 @@ class Emulator:
         return not self.lockstep and self.released and self._ticks.started
 
     def _period(self) -> float:
-        return (self.drive.store.get_int(Obj.COMM_CYCLE_PERIOD) or self.cfg.bus.cycle_period_us) * 1e-6
+        """The nominal SYNC period for wall mode's look-ahead (s), capped at the top of the 0x1006 range:
+        idle work never computes (and keeps) more than ~0.1 s of ticks ahead, whatever the period."""
+        period_us = self.drive.store.get_int(Obj.COMM_CYCLE_PERIOD) or self.cfg.bus.cycle_period_us
+        return min(period_us, COMM_CYCLE_MAX_US) * 1e-6
 
     def _lead(self) -> float:
         return max(self.plant.step, 0.1 * self._period())
@@ -340,6 +375,8 @@ class Emulator:
             elif event == "heartbeat_loss":
                 for node in self.nodes:
                     node.heartbeat_enabled = False
+            elif event == "torque_actual":
+                self.drive.torque_actual_override = self.cfg.emulator.faults.torque_actual_raw
 
     def _internal_error(self, err: Exception) -> None:
         # Safety never depends on the happy path: an emulator bug trips the drive like a firmware fault.

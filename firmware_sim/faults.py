@@ -34,6 +34,7 @@ class FaultInjector:
                 ("encoder_glitch", cfg.encoder_glitch_at),
                 ("overcurrent", cfg.overcurrent_at),
                 ("heartbeat_loss", cfg.heartbeat_loss_at),
+                ("torque_actual", cfg.torque_actual_at),
             )
             if at is not None
         }

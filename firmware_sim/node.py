@@ -25,12 +25,20 @@ from acrobot_hil.canopen.nmt import (
     heartbeat_message,
 )
 from acrobot_hil.canopen.pdo import COB_ID_INVALID
+from acrobot_hil.canopen.sdo import SdoAbortCode
 from firmware_sim.pdo_config import PdoConfig, PdoRuntime
 from firmware_sim.sdo_server import SdoServer
 from firmware_sim.store import ObjectStore, SdoRefusedError
 
 SendFn = Callable[[can.Message, str], None]  # (frame, kind: "pdo"|"emcy"|"heartbeat"|"sdo"|"bootup")
 
+COMM_CYCLE_PERIOD = 0x1006
+# 0x1006 values (µs) the nodes accept over SDO/PDO, besides 0 (CiA 301: "not used"; the emulator then
+# falls back to the configured bus period): 100 µs (10 kHz, beyond any rate this service runs) to
+# 100 ms (10 Hz, far too slow to balance the Acrobot). Anything else is refused with 0x06090030, so a
+# single write cannot hand the lockstep plant hours of integration per SYNC.
+COMM_CYCLE_MIN_US = 100
+COMM_CYCLE_MAX_US = 100_000
 HB_CONSUMER = 0x1016
 HB_PRODUCER = 0x1017
 EMCY_INHIBIT = 0x1015
@@ -86,6 +94,7 @@ class Node:
         self.rpdo_since_sync = False  # an RPDO of valid length arrived since the last SYNC
         self._pending_rpdo: dict[int, tuple[PdoRuntime, tuple[int | float | bool, ...]]] = {}
         self.store.write_hooks[HB_CONSUMER] = self._hb_consumer_hook
+        self.store.write_hooks[COMM_CYCLE_PERIOD] = self._comm_cycle_hook
         self.store.read_hooks[(STATS, 1)] = lambda: self.counters.malformed
         self.store.read_hooks[(STATS, 2)] = lambda: self.counters.unknown_cob_id
         self.store.read_hooks[(STATS, 3)] = lambda: self.sdo.aborts_sent
@@ -214,6 +223,11 @@ class Node:
                 raise SdoRefusedError(0x06040043)  # the same node monitored twice
         self.store.set(index, sub, value)
         self._rebuild_monitors()
+
+    def _comm_cycle_hook(self, index: int, sub: int, value: object) -> None:
+        assert isinstance(value, int)
+        if value != 0 and not COMM_CYCLE_MIN_US <= value <= COMM_CYCLE_MAX_US:
+            raise SdoRefusedError(SdoAbortCode.INVALID_VALUE)  # 0x06090030 value range exceeded
 
     def heartbeat_lost(self, node_id: int, now: float) -> None:
         """A monitored heartbeat stopped (0x1016). Default: EMCY 0x8130."""

@@ -9,6 +9,14 @@ from acrobot_hil.dynamics import AcrobotModel, JointState, advance, rk4_step
 from acrobot_hil.dynamics.disturbance import tip_force_at
 from firmware_sim.motor import Motor
 
+# RK4 sub-steps one ``advance`` may take (one lockstep SYNC). The handler of a single frame must stay
+# short whatever the period it is asked to integrate (0x1006, the bus config): past this many the
+# sub-step grows instead (coarser, counted in ``Plant.coarsened``). 1000 = a 100 ms period (the top
+# of the 0x1006 range the drive accepts) at the default 1e-4 s step, so that range is never coarsened
+# at the default step; ~10 ms of CPU at the ~10 µs per RK4 step of a quiet development host (a few
+# times that on a loaded one), well inside the drive's wall-clock watchdog times (0.3-0.5 s by default).
+MAX_SUBSTEPS_PER_ADVANCE = 1000
+
 
 class Plant:
     def __init__(
@@ -21,23 +29,35 @@ class Plant:
         self.t = 0.0  # plant time (s)
         self.diverged = False
         self.substeps = 0  # RK4 sub-steps integrated so far (wall mode: where they run is what matters)
+        self.coarsened = 0  # advances whose sub-step was enlarged to stay within MAX_SUBSTEPS_PER_ADVANCE
+
+    def _substeps(self, duration: float) -> tuple[int, bool]:
+        """(sub-steps for ``duration``, whether the cap enlarged them)."""
+        n = max(1, round(duration / self.step))
+        if n > MAX_SUBSTEPS_PER_ADVANCE:
+            self.coarsened += 1
+            return MAX_SUBSTEPS_PER_ADVANCE, True
+        return n, False
 
     def advance(self, duration: float, motor: Motor, tau_demand: float) -> None:
-        """Integrate ``duration`` seconds with the drive's torque demand held (RK4 sub-steps ≤ ``step``).
+        """Integrate ``duration`` seconds with the drive's torque demand held (RK4 sub-steps ≤ ``step``,
+        at most ``MAX_SUBSTEPS_PER_ADVANCE`` of them: beyond, equal sub-steps of duration/that).
 
         With an ideal motor this is exactly ``acrobot_hil.dynamics.advance`` with the motor torque, so a
-        lockstep run reproduces the offline simulator bit for bit.
+        lockstep run reproduces the offline simulator bit for bit (when no coarsening was needed).
         """
-        if duration <= 0.0:
+        if duration <= 0.0 or not math.isfinite(duration):
             return
+        n, capped = self._substeps(duration)
         if self.disturbances:
-            new = self._advance_pushed(duration, motor, tau_demand)
+            new = self._advance_pushed(duration, motor, tau_demand, n)
         elif motor.ideal:
             motor.step(tau_demand, duration)
-            new = advance(self.model, self.state, motor.torque, duration, self.step)
-            self.substeps += max(1, round(duration / self.step))
+            # The configured step when it fits (the offline simulator's own arithmetic), else duration/n.
+            step = duration / n if capped else self.step
+            new = advance(self.model, self.state, motor.torque, duration, step)
+            self.substeps += n
         else:
-            n = max(1, round(duration / self.step))
             dt = duration / n
             new = self.state
             for _ in range(n):
@@ -50,9 +70,9 @@ class Plant:
         else:
             self.diverged = True  # hold the last finite state; the bus must keep carrying numbers
 
-    def _advance_pushed(self, duration: float, motor: Motor, tau_demand: float) -> JointState:
-        """As ``advance``, with the tip force evaluated at every sub-step, as the offline simulator does."""
-        n = max(1, round(duration / self.step))
+    def _advance_pushed(self, duration: float, motor: Motor, tau_demand: float, n: int) -> JointState:
+        """As ``advance`` (``n`` sub-steps), with the tip force evaluated at every sub-step, as the offline
+        simulator does."""
         dt = duration / n
         new = self.state
         if motor.ideal:

@@ -1,15 +1,25 @@
-"""Safety audit of a recorded run.
+"""Safety audit of a recorded run: one registry of small checks.
 
-Every check has a status: ``pass``, ``fail`` or ``n/a``. A check is "not
-applicable" when the topics it needs were not logged (an offline-simulator log
-has state, command, CoM and disturbance only); it is never silently passed.
-Applicability rules:
+Every check in ``CHECKS`` has ``applies(ctx)`` and ``evaluate(ctx)``; ``ctx``
+(``AuditContext``) is the decoded log: columns, metadata, the pacing (lockstep
+or wall clock), the summary. A check that does not apply reports ``n/a`` with
+the reason, and is never silently passed. Applicability:
 
-* loop timing, TPDO timeouts and torque-off reactions need ``/loop/timing``
-  (a log with loop timing comes from the real-time loop, whose safety-event
-  stream is complete even when it is empty);
+* loop timing, TPDO timeouts, torque-off reactions and the proven end need
+  ``/loop/timing`` (a log with loop timing comes from the real-time loop, whose
+  safety-event stream is complete even when it is empty);
+* deadline misses also need the run's pacing to be ``wall``: in lockstep the
+  loop has no deadlines and never counts a miss, so a "0 misses" there would be
+  a check that cannot fail;
 * drive faults and the measured torque need ``/drive/status``; EMCY frames need
-  ``/drive/status`` or ``/can/frames``.
+  ``/drive/status`` or ``/can/frames``;
+* dropped records need the recorder's statistics (metadata or ``/recorder/stats``).
+
+The proven end: a run log must show the stop with torque off, a ``torque_off``
+(or ``end``) safety event at or after the last command with |tau_a| above the
+tolerance, no such command after it, and, where ``/drive/status`` was logged,
+a last drive sample that is not enabled with torque on. A recovered log of a
+killed run (last torque on, drive enabled) fails it.
 
 Limits come from the log's recorded config, or from ``--limits FILE``; with a
 file, the recorded ``limits`` and ``audit`` sections must match it (that is a
@@ -23,42 +33,47 @@ code cannot be read (not 8 bytes, or no ``data`` logged); a change of
 explains; or an ``emcy`` safety event. Code 0x0000 ("error reset / no error",
 sent when a fault has been cleared) is information and is only counted (see
 ``acrobot_hil.audit.emcy``).
+
+Which event kinds trip and which mark a stop comes from the runtime's single
+list, ``acrobot_hil.safety.events`` (``EVENT_KINDS``/``EVENT_ROLES``); a logged
+``trip`` flag decides over the kind.
+
+Exit codes: 0 every check passes (n/a allowed), 1 a violation, 2 the log is
+unreadable or not intact. A log that is truncated, or whose integrity
+cross-checks fail (counts against the summary statistics or the recorder's
+``written`` count, CRCs, messages on undefined channels, the config attachment
+against the config metadata), is invalid input: ``audit_log`` raises
+``LogError`` with one line, it is not audited.
 """
 
 from __future__ import annotations
 
 import math
+import struct
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import zstandard
 
 from acrobot_hil.audit.emcy import Trip
 from acrobot_hil.audit.emcy import findings as emcy_findings
+from acrobot_hil.canopen import State, decode_statusword
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.recorder import topics
 from acrobot_hil.recorder.columns import Columns, read_columns
 from acrobot_hil.recorder.reader import LogError, LogInfo
+from acrobot_hil.safety.envelope import from_equilibrium
+from acrobot_hil.safety.events import EVENT_KINDS, EVENT_ROLES
 
-# Safety events after which the torque must be off (torque_clamp, tpdo_late,
-# deadline_miss are reactions/notes that keep running).
-TRIP_KINDS = frozenset(
-    {
-        "velocity_limit",
-        "angle_limit",
-        "com_limit",
-        "nan_guard",
-        "tpdo_timeout",
-        "heartbeat_lost",
-        "drive_fault",
-        "emcy",
-        "quick_stop",
-        "signal",
-        "exception",
-    }
-)
+# From the runtime's one list: kinds that trip whenever they are logged (a log without the `trip`
+# flag falls back to these; "conditional" kinds trip only when their flag says so).
+TRIP_KINDS = frozenset(k for k in EVENT_KINDS if EVENT_ROLES[k] == "trip")
+# Kinds that show the torque going off as part of the stop (not merely a stop being asked for).
+TORQUE_OFF_KINDS = frozenset(k for k in ("torque_off", "end") if k in EVENT_KINDS)
 FAULT_BIT = 0x0008
 
 WANTED: dict[str, list[str]] = {
@@ -137,17 +152,80 @@ class AuditReport:
         return "\n".join(out)
 
 
+# --- the decoded log -------------------------------------------------------------------------------
+
+
+@dataclass
+class AuditContext:
+    """What every check sees: the columns, the log's metadata and summary, the limits applied."""
+
+    path: Path
+    cols: dict[str, Columns]
+    info: LogInfo
+    cfg: AcrobotConfig  # the limits applied (the file's with --limits, else the recorded ones)
+    recorded: AcrobotConfig | None
+    limits_cfg: AcrobotConfig | None
+    limits_source: str | None
+
+    def has(self, topic: str) -> bool:
+        return topic in self.cols and len(self.cols[topic]) > 0
+
+    @property
+    def pacing(self) -> str | None:
+        """ "lockstep" or "wall" from the run metadata; None when the log does not say."""
+        value = self.info.run_raw.get("pacing")
+        return value if value in ("lockstep", "wall") else None
+
+    @property
+    def run_log(self) -> bool:
+        """A log of the real-time loop (it writes /loop/timing every cycle)."""
+        return self.has(topics.LOOP_TIMING)
+
+    @property
+    def events(self) -> Columns | None:
+        return self.cols[topics.SAFETY_EVENTS] if self.has(topics.SAFETY_EVENTS) else None
+
+    @property
+    def kinds(self) -> list[str]:
+        ev = self.events
+        return [str(k) for k in ev["kind"]] if ev is not None else []
+
+    @property
+    def drive(self) -> Columns | None:
+        return self.cols[topics.DRIVE_STATUS] if self.has(topics.DRIVE_STATUS) else None
+
+
+class AuditCheck:
+    """One check: ``applies`` decides whether it can say anything about this log, ``evaluate`` judges."""
+
+    name = ""
+    limit = "-"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return True
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return ""
+
+    def limit_text(self, ctx: AuditContext) -> str:
+        return self.limit
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        raise NotImplementedError
+
+    def run(self, ctx: AuditContext) -> Check:
+        if not self.applies(ctx):
+            return Check(self.name, "n/a", "-", self.limit_text(ctx), self.na_reason(ctx))
+        return self.evaluate(ctx)
+
+
 def _fmt(x: float, unit: str = "") -> str:
     if not math.isfinite(x):
         return str(x)
     return f"{x:.6g}{(' ' + unit) if unit else ''}"
 
 
-def _present(cols: dict[str, Columns], topic: str) -> bool:
-    return topic in cols and len(cols[topic]) > 0
-
-
-def _envelope(name: str, values: list[np.ndarray], limit: float, unit: str) -> Check:
+def _envelope(name: str, values: Sequence[np.ndarray], limit: float, unit: str) -> Check:
     data = np.concatenate([np.asarray(v, dtype=float) for v in values]) if values else np.zeros(0)
     if data.size == 0:
         return Check(name, "n/a", "-", f"<= {_fmt(limit, unit)}", "no samples")
@@ -160,7 +238,7 @@ def _envelope(name: str, values: list[np.ndarray], limit: float, unit: str) -> C
     if bad:
         detail.append(f"{bad} samples over the limit")
     if nonfinite:
-        detail.append(f"{nonfinite} null/non-finite samples")
+        detail.append(f"{nonfinite} absent/non-finite samples")
     return Check(
         name, "pass" if ok else "fail", f"max |x| = {_fmt(peak, unit)}", f"<= {_fmt(limit, unit)}", "; ".join(detail)
     )
@@ -175,6 +253,294 @@ def _compare_configs(recorded: AcrobotConfig, given: AcrobotConfig) -> list[str]
             if a.get(key) != b.get(key):
                 diffs.append(f"{section}.{key}: log {a.get(key)!r} vs file {b.get(key)!r}")
     return diffs
+
+
+# --- the checks ------------------------------------------------------------------------------------
+
+
+class ConfigMatchesLimits(AuditCheck):
+    name = "config matches limits file"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.limits_cfg is not None
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no --limits file"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        assert ctx.limits_cfg is not None
+        if ctx.recorded is None:
+            return Check(self.name, "fail", "no recorded config", ctx.limits_source or "", "")
+        diffs = _compare_configs(ctx.recorded, ctx.limits_cfg)
+        return Check(
+            self.name,
+            "fail" if diffs else "pass",
+            f"{len(diffs)} differences",
+            "0 differences",
+            "; ".join(diffs[:6]) + (" …" if len(diffs) > 6 else ""),
+        )
+
+
+class NoDroppedRecords(AuditCheck):
+    """A record the recorder dropped may have held a violation."""
+
+    name = "log complete (no dropped records)"
+    limit = "0"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return (ctx.info.recorder is not None and "dropped" in ctx.info.recorder) or ctx.has(topics.RECORDER_STATS)
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no recorder statistics in the log"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        rec = ctx.info.recorder
+        if rec is not None and "dropped" in rec:
+            try:
+                dropped = int(rec["dropped"])
+            except ValueError:
+                return Check(self.name, "fail", repr(rec["dropped"]), "0", "recorder metadata 'dropped' is not a count")
+            source = "recorder metadata"
+        else:
+            col = ctx.cols[topics.RECORDER_STATS]["dropped"]
+            if not np.all(np.isfinite(col)):
+                return Check(self.name, "fail", "unknown", "0", "a /recorder/stats message lacks 'dropped'")
+            dropped = int(np.max(col))
+            source = "last /recorder/stats"
+        return Check(self.name, "pass" if dropped == 0 else "fail", str(dropped), "0", source if dropped else "")
+
+
+class Envelope(AuditCheck):
+    def __init__(self, name: str, topic: str, fields: Sequence[str], limit_name: str, unit: str) -> None:
+        self.name, self.topic, self.fields, self.limit_name, self.unit = name, topic, fields, limit_name, unit
+
+    def _limit(self, ctx: AuditContext) -> float:
+        return float(getattr(ctx.cfg.limits, self.limit_name))
+
+    def limit_text(self, ctx: AuditContext) -> str:
+        return f"<= {_fmt(self._limit(ctx), self.unit)}"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.has(self.topic)
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return f"no {self.topic}"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        cols = ctx.cols[self.topic]
+        values = [cols[f] for f in self.fields]
+        if self.limit_name == "theta_p_max":  # measured from the run's equilibrium, as the loop's envelope does
+            values = [from_equilibrium(np.asarray(v, dtype=float), ctx.cfg.limits.posture) for v in values]
+        return _envelope(self.name, values, self._limit(ctx), self.unit)
+
+
+class MeasuredTorque(Envelope):
+    def __init__(self) -> None:
+        super().__init__("measured torque |torque_actual|", topics.DRIVE_STATUS, ["torque_actual"], "torque", "N·m")
+
+    def applies(self, ctx: AuditContext) -> bool:
+        drive = ctx.drive
+        return drive is not None and bool(np.any(np.isfinite(drive["torque_actual"])))
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no /drive/status" if ctx.drive is None else "/drive/status holds no torque_actual"
+
+
+class ComAngle(AuditCheck):
+    name = "CoM angle |theta_s|"
+
+    def limit_text(self, ctx: AuditContext) -> str:
+        return f"<= {_fmt(ctx.cfg.limits.com_angle_max, 'rad')}"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        if ctx.has(topics.COM):
+            theta_s = ctx.cols[topics.COM]["theta_s"]
+            src = ""
+        else:
+            from acrobot_hil.analysis.forces import com_kinematics
+
+            st = ctx.cols[topics.STATE]
+            m = AcrobotModel.from_params(ctx.cfg.plant)
+            theta_s = com_kinematics(m, st["theta_p"], st["theta_a"], st["omega_p"], st["omega_a"])[4]
+            src = "from /acrobot/state (no /acrobot/com)"
+        theta_s = from_equilibrium(np.asarray(theta_s, dtype=float), ctx.cfg.limits.posture)
+        com = _envelope(self.name, [theta_s], ctx.cfg.limits.com_angle_max, "rad")
+        com.detail = "; ".join(x for x in (com.detail, src) if x)
+        return com
+
+
+class DeadlineMisses(AuditCheck):
+    name = "deadline misses"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.run_log and ctx.pacing == "wall"
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        if not ctx.run_log:
+            return "no /loop/timing (not a real-time run)"
+        if ctx.pacing == "lockstep":
+            return "lockstep pacing: no deadlines, misses are never counted"
+        return "the run metadata does not say the pacing (lockstep or wall)"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        lt = ctx.cols[topics.LOOP_TIMING]
+        flags = lt["deadline_miss"]
+        cycles = len(lt)
+        aud = ctx.cfg.audit
+        allowed = (
+            aud.max_deadline_misses
+            if aud.max_deadline_misses is not None
+            else int(aud.max_deadline_miss_share * cycles)
+        )
+        unknown = int(np.sum(~np.isfinite(flags)))
+        misses = int(np.nansum(flags))
+        ok = misses <= allowed and unknown == 0
+        detail = f"{unknown} cycles without a deadline_miss flag" if unknown else ""
+        return Check(self.name, "pass" if ok else "fail", f"{misses} of {cycles} cycles", f"<= {allowed}", detail)
+
+
+class TpdoTimeouts(AuditCheck):
+    name = "TPDO timeouts"
+
+    def limit_text(self, ctx: AuditContext) -> str:
+        return f"<= {ctx.cfg.audit.max_tpdo_timeouts}"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.run_log
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no /loop/timing"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        tpdo = ctx.kinds.count("tpdo_timeout")
+        allowed = ctx.cfg.audit.max_tpdo_timeouts
+        return Check(self.name, "pass" if tpdo <= allowed else "fail", str(tpdo), f"<= {allowed}")
+
+
+class DriveFaults(AuditCheck):
+    name = "drive faults"
+    limit = "0"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.drive is not None
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no /drive/status"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        assert ctx.drive is not None
+        sw = ctx.drive["statusword"]
+        faults = int(np.sum((np.nan_to_num(sw, nan=0.0).astype(np.int64) & FAULT_BIT) != 0))
+        fault_events = ctx.kinds.count("drive_fault")
+        ok = faults == 0 and fault_events == 0
+        value = f"{faults} fault statuswords, {fault_events} drive_fault events"
+        return Check(self.name, "pass" if ok else "fail", value, "0")
+
+
+class EmcyFrames(AuditCheck):
+    name = "EMCY frames"
+    limit = "0 faults"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.drive is not None or ctx.has(topics.CAN_FRAMES)
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no /drive/status or /can/frames"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        can = ctx.cols[topics.CAN_FRAMES] if ctx.has(topics.CAN_FRAMES) else None
+        window_s = ctx.cfg.audit.torque_off_within_cycles / ctx.cfg.bus.cycle_rate
+        return _emcy_check(can, ctx.drive, ctx.events, ctx.kinds.count("emcy"), window_s)
+
+
+class TorqueOffAfterEvents(AuditCheck):
+    name = "torque off after safety events"
+
+    def limit_text(self, ctx: AuditContext) -> str:
+        return f"off within {ctx.cfg.audit.torque_off_within_cycles} cycles"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.run_log
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no /loop/timing"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        aud = ctx.cfg.audit
+        return _torque_off_check(ctx.cols, ctx.events, aud.torque_off_within_cycles, aud.torque_off_tolerance)
+
+
+class ProvenEnd(AuditCheck):
+    """The run's end must be visible: the stop with torque off after the last torque command."""
+
+    name = "proven end (stop with torque off)"
+    limit = "torque_off after the last torque"
+
+    def applies(self, ctx: AuditContext) -> bool:
+        return ctx.run_log
+
+    def na_reason(self, ctx: AuditContext) -> str:
+        return "no /loop/timing (not a real-time run: no stop sequence)"
+
+    def evaluate(self, ctx: AuditContext) -> Check:
+        tol = ctx.cfg.audit.torque_off_tolerance
+        cmd = ctx.cols[topics.COMMAND]
+        tau = np.abs(np.nan_to_num(np.asarray(cmd["tau_a"], dtype=float), nan=np.inf))
+        on = tau > tol
+        last_on = float(cmd.t[on][-1]) if np.any(on) else -math.inf
+        last_tau = float(cmd["tau_a"][-1])
+        ev = ctx.events
+        offs = (
+            np.array([float(t) for t, k in zip(ev.t, ev["kind"], strict=True) if str(k) in TORQUE_OFF_KINDS])
+            if ev is not None
+            else np.zeros(0)
+        )
+        failures: list[str] = []
+        if offs.size == 0:
+            failures.append(f"no torque_off event: the log ends without a visible stop (last tau_a = {_fmt(last_tau)})")
+        elif float(offs.max()) < last_on:
+            failures.append(
+                f"torque on ({int(np.sum(cmd.t[on] > offs.max()))} commands) after the last torque_off at"
+                f" {offs.max():.3f} s; last at {last_on:.3f} s"
+            )
+        drive = ctx.drive
+        if drive is not None:
+            sw, ta = drive["statusword"][-1], drive["torque_actual"][-1]
+            state = _drive_state(sw)
+            if state is State.OPERATION_ENABLED and not (math.isfinite(ta) and abs(ta) <= tol):
+                failures.append(f"drive still enabled at the end (torque_actual {_fmt(float(ta), 'N·m')})")
+        when = _fmt(last_on, "s") if math.isfinite(last_on) else "never"
+        value = f"{offs.size} torque_off events; last |tau_a| > tol at {when}"
+        return Check(self.name, "fail" if failures else "pass", value, self.limit, "; ".join(failures))
+
+
+def _drive_state(statusword: float) -> State | None:
+    if not math.isfinite(statusword):
+        return None
+    try:
+        return decode_statusword(int(statusword))
+    except ValueError:
+        return None
+
+
+CHECKS: tuple[AuditCheck, ...] = (
+    ConfigMatchesLimits(),
+    NoDroppedRecords(),
+    Envelope("commanded torque |tau_a|", topics.COMMAND, ["tau_a"], "torque", "N·m"),
+    MeasuredTorque(),
+    Envelope("joint velocity |omega_p|,|omega_a|", topics.STATE, ["omega_p", "omega_a"], "joint_velocity", "rad/s"),
+    Envelope("passive angle |theta_p|", topics.STATE, ["theta_p"], "theta_p_max", "rad"),
+    Envelope("active angle |theta_a|", topics.STATE, ["theta_a"], "theta_a_max", "rad"),
+    ComAngle(),
+    DeadlineMisses(),
+    TpdoTimeouts(),
+    DriveFaults(),
+    EmcyFrames(),
+    TorqueOffAfterEvents(),
+    ProvenEnd(),
+)
+# Shown only when a --limits file is given (the table kept its shape from before the registry).
+_OPTIONAL = (ConfigMatchesLimits,)
 
 
 def audit_columns(
@@ -193,132 +559,16 @@ def audit_columns(
         recorded = None
     cfg = limits_cfg if limits_cfg is not None else recorded
     assert cfg is not None
-    report = AuditReport(path, limits_source or "recorded config")
-    checks = report.checks
-    lim, aud = cfg.limits, cfg.audit
-
-    if limits_cfg is not None:
-        if recorded is None:
-            checks.append(Check("config matches limits file", "fail", "no recorded config", limits_source or "", ""))
-        else:
-            diffs = _compare_configs(recorded, limits_cfg)
-            checks.append(
-                Check(
-                    "config matches limits file",
-                    "fail" if diffs else "pass",
-                    f"{len(diffs)} differences",
-                    "0 differences",
-                    "; ".join(diffs[:6]) + (" …" if len(diffs) > 6 else ""),
-                )
-            )
-
     for need in (topics.STATE, topics.COMMAND):
-        if not _present(cols, need):
+        if need not in cols or len(cols[need]) == 0:
             present = ", ".join(sorted(t for t, i in info.topics.items() if i.count)) or "none"
             raise AuditInputError(f"{path}: required topic {need} is missing (topics with data: {present})")
-
-    # Log completeness: a record the recorder dropped may have held a violation.
-    dropped = None
-    if info.recorder is not None and "dropped" in info.recorder:
-        dropped = int(info.recorder["dropped"])
-    elif _present(cols, topics.RECORDER_STATS):
-        dropped = int(np.nanmax(cols[topics.RECORDER_STATS]["dropped"]))
-    if dropped is None:
-        checks.append(Check("log complete (no dropped records)", "n/a", "-", "0", "no recorder statistics in the log"))
-    else:
-        checks.append(
-            Check("log complete (no dropped records)", "pass" if dropped == 0 else "fail", str(dropped), "0", "")
-        )
-
-    st, cmd = cols[topics.STATE], cols[topics.COMMAND]
-    checks.append(_envelope("commanded torque |tau_a|", [cmd["tau_a"]], lim.torque, "N·m"))
-    drive = cols.get(topics.DRIVE_STATUS) if _present(cols, topics.DRIVE_STATUS) else None
-    if drive is not None and np.any(np.isfinite(drive["torque_actual"])):
-        checks.append(_envelope("measured torque |torque_actual|", [drive["torque_actual"]], lim.torque, "N·m"))
-    else:
-        checks.append(
-            Check("measured torque |torque_actual|", "n/a", "-", f"<= {_fmt(lim.torque, 'N·m')}", "no /drive/status")
-        )
-    checks.append(
-        _envelope("joint velocity |omega_p|,|omega_a|", [st["omega_p"], st["omega_a"]], lim.joint_velocity, "rad/s")
-    )
-    checks.append(_envelope("passive angle |theta_p|", [st["theta_p"]], lim.theta_p_max, "rad"))
-    checks.append(_envelope("active angle |theta_a|", [st["theta_a"]], lim.theta_a_max, "rad"))
-    if _present(cols, topics.COM):
-        theta_s = cols[topics.COM]["theta_s"]
-        src = ""
-    else:
-        m = AcrobotModel.from_params(cfg.plant)
-        from acrobot_hil.analysis.forces import com_kinematics
-
-        theta_s = com_kinematics(m, st["theta_p"], st["theta_a"], st["omega_p"], st["omega_a"])[4]
-        src = "from /acrobot/state (no /acrobot/com)"
-    com = _envelope("CoM angle |theta_s|", [theta_s], lim.com_angle_max, "rad")
-    com.detail = "; ".join(x for x in (com.detail, src) if x)
-    checks.append(com)
-
-    timing = _present(cols, topics.LOOP_TIMING)
-    events = cols.get(topics.SAFETY_EVENTS) if _present(cols, topics.SAFETY_EVENTS) else None
-    kinds = [str(k) for k in events["kind"]] if events is not None else []
-
-    if timing:
-        lt = cols[topics.LOOP_TIMING]
-        misses = int(np.nansum(lt["deadline_miss"]))
-        cycles = len(lt)
-        allowed = (
-            aud.max_deadline_misses
-            if aud.max_deadline_misses is not None
-            else int(aud.max_deadline_miss_share * cycles)
-        )
-        checks.append(
-            Check(
-                "deadline misses",
-                "pass" if misses <= allowed else "fail",
-                f"{misses} of {cycles} cycles",
-                f"<= {allowed}",
-            )
-        )
-        tpdo = kinds.count("tpdo_timeout")
-        checks.append(
-            Check(
-                "TPDO timeouts",
-                "pass" if tpdo <= aud.max_tpdo_timeouts else "fail",
-                str(tpdo),
-                f"<= {aud.max_tpdo_timeouts}",
-            )
-        )
-    else:
-        checks.append(Check("deadline misses", "n/a", "-", "-", "no /loop/timing (not a real-time run)"))
-        checks.append(Check("TPDO timeouts", "n/a", "-", f"<= {aud.max_tpdo_timeouts}", "no /loop/timing"))
-
-    if drive is not None:
-        sw = drive["statusword"]
-        faults = int(np.sum((np.nan_to_num(sw, nan=0.0).astype(np.int64) & FAULT_BIT) != 0))
-        fault_events = kinds.count("drive_fault")
-        ok = faults == 0 and fault_events == 0
-        checks.append(
-            Check(
-                "drive faults",
-                "pass" if ok else "fail",
-                f"{faults} fault statuswords, {fault_events} drive_fault events",
-                "0",
-            )
-        )
-    else:
-        checks.append(Check("drive faults", "n/a", "-", "0", "no /drive/status"))
-
-    can = cols.get(topics.CAN_FRAMES) if _present(cols, topics.CAN_FRAMES) else None
-    if drive is not None or can is not None:
-        checks.append(
-            _emcy_check(can, drive, events, kinds.count("emcy"), aud.torque_off_within_cycles / cfg.bus.cycle_rate)
-        )
-    else:
-        checks.append(Check("EMCY frames", "n/a", "-", "0 faults", "no /drive/status or /can/frames"))
-
-    if timing:
-        checks.append(_torque_off_check(cols, events, aud.torque_off_within_cycles, aud.torque_off_tolerance))
-    else:
-        checks.append(Check("torque off after safety events", "n/a", "-", "-", "no /loop/timing"))
+    ctx = AuditContext(path, cols, info, cfg, recorded, limits_cfg, limits_source)
+    report = AuditReport(path, limits_source or "recorded config")
+    for check in CHECKS:
+        if isinstance(check, _OPTIONAL) and not check.applies(ctx):
+            continue
+        report.checks.append(check.run(ctx))
     return report
 
 
@@ -402,10 +652,18 @@ def _torque_off_check(cols: dict[str, Columns], events: Columns | None, within: 
 
 
 def audit_log(path: Path, limits_cfg: AcrobotConfig | None = None, limits_source: str | None = None) -> AuditReport:
-    """Audit one log. LogError/AuditInputError (one line) when it cannot be read or audited."""
-    cols, info = read_columns(path, WANTED, object_fields=OBJECT_FIELDS)
+    """Audit one log; LogError/AuditInputError (one line) when it is unreadable, not intact, or cannot be audited."""
+    try:
+        cols, info = read_columns(path, WANTED, object_fields=OBJECT_FIELDS)
+    except LogError:
+        raise
+    except (OSError, ValueError, MemoryError, RecursionError, struct.error, zstandard.ZstdError) as err:
+        # Reading is input handling: whatever the bytes do to a decoder, it is exit 2, never a "violation".
+        raise LogError(f"{path}: unreadable log: {type(err).__name__}: {err}") from None
     if info.truncated:
         raise LogError(
             f"{path}: {info.describe_truncation()} (use `acrobot-hil log recover` to audit the readable part)"
         )
+    if info.problems:
+        raise LogError(f"{path}: the log is not intact: {info.describe_problems()}")
     return audit_columns(path, cols, info, limits_cfg, limits_source)

@@ -37,7 +37,7 @@ def analyze(
         summary = analyze_log(log, out_dir, opts)
     except (LogError, AnalysisError) as err:
         fail(str(err))
-    except (OSError, ValueError, MemoryError) as err:
+    except (OSError, ValueError, MemoryError, RecursionError) as err:
         fail(f"{log}: analysis failed: {type(err).__name__}: {err}")
     if as_json:
         typer.echo(dumps(summary))

@@ -7,14 +7,22 @@ import sys
 
 import typer
 
-from acrobot_hil import __version__
+from acrobot_hil import __version__, exit_codes
 from acrobot_hil.cli.config_cmd import config_app
+from acrobot_hil.cli.usage import OneLineGroup
+
+# Rich help joins single newlines; each code is its own paragraph so the table keeps one line per code.
+EPILOG = "Exit codes (acrobot-hil and firmware-sim):\n\n" + "\n\n".join(
+    f"{code}: {meaning}" for code, meaning in exit_codes.TABLE
+)
 
 app = typer.Typer(
     name="acrobot-hil",
+    cls=OneLineGroup,
     help="Hardware-in-the-loop balance control of an Acrobot over CANopen (CiA-402).",
+    epilog=EPILOG,
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 app.add_typer(config_app, name="config")
@@ -42,6 +50,12 @@ app.command("roa")(roa)
 from acrobot_hil.cli.robust_cmd import robust  # noqa: E402
 
 app.command("robust")(robust)
+from acrobot_hil.cli.margins_cmd import margins  # noqa: E402
+
+app.command("margins")(margins)
+from acrobot_hil.cli.identify_cmd import identify  # noqa: E402
+
+app.command("identify")(identify)
 
 
 def _version_callback(value: bool) -> None:
@@ -65,9 +79,9 @@ def main() -> None:
         app()
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
-        sys.exit(130)
+        sys.exit(exit_codes.INTERRUPTED)
     except Exception as err:
         if os.environ.get("ACROBOT_HIL_DEBUG"):
             raise
         print(f"error: {type(err).__name__}: {err} (set ACROBOT_HIL_DEBUG=1 for a traceback)", file=sys.stderr)
-        sys.exit(1)
+        sys.exit(exit_codes.FAILURE)

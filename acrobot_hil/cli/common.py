@@ -7,6 +7,7 @@ this one at start-up, and `acrobot-hil --help` should not pay for them.
 from __future__ import annotations
 
 import datetime as _dt
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,23 +15,29 @@ from acrobot_hil.cli.errors import fail
 
 if TYPE_CHECKING:
     from acrobot_hil.config import AcrobotConfig
+    from acrobot_hil.config.defaults import ConfigSource
 
-DEFAULT_CONFIG = Path("configs/paper.yaml")
 LOG_DIR = Path("logs")
 
 
-def resolve_config(path: Path | None) -> AcrobotConfig:
-    """The given config, else configs/paper.yaml when run from the repo, else the built-in defaults."""
-    from acrobot_hil.config import AcrobotConfig, ConfigError, load_config
+def resolve_config(path: Path | None) -> tuple[AcrobotConfig, ConfigSource]:
+    """The given config, else configs/paper.yaml in this folder, else the packaged paper.yaml.
 
+    The command names the file with ``announce`` once its options are checked too: a bad option
+    stays a one-line error, and a run never silently uses a config nobody named."""
+    from acrobot_hil.config import ConfigError, load_config
+    from acrobot_hil.config.defaults import default_config_source
+
+    source = default_config_source(path)
     try:
-        if path is not None:
-            return load_config(path)
-        if DEFAULT_CONFIG.is_file():
-            return load_config(DEFAULT_CONFIG)
+        return load_config(source.path), source
     except ConfigError as err:
         fail(str(err))
-    return AcrobotConfig()
+
+
+def announce(source: ConfigSource) -> None:
+    """One stderr line: which config file this command uses (stdout stays the command's output)."""
+    print(source.line(), file=sys.stderr, flush=True)
 
 
 def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:

@@ -12,7 +12,16 @@ from collections.abc import Iterable
 
 from acrobot_hil.cli.errors import fail
 
-CONTROLLER_NAMES: tuple[str, ...] = ("kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral", "mpc")
+CONTROLLER_NAMES: tuple[str, ...] = (
+    "kapitza",
+    "kapitza-literal",
+    "lqr",
+    "pfl",
+    "none",
+    "lqr-integral",
+    "mpc",
+    "sysid",
+)
 HELP = "|".join(CONTROLLER_NAMES)
 
 

@@ -11,6 +11,12 @@ import typer
 from acrobot_hil.cli.errors import fail
 
 log_app = typer.Typer(help="Inspect and repair MCAP logs.", no_args_is_help=True)
+# log export / log import: implemented in cli/capture_cmd.py (the CLI engineer's).
+from acrobot_hil.cli.capture_cmd import export as _export  # noqa: E402
+from acrobot_hil.cli.capture_cmd import import_ as _import  # noqa: E402
+
+log_app.command("export")(_export)
+log_app.command("import")(_import)
 
 
 @log_app.command("info")
@@ -39,9 +45,12 @@ def info(
         "log": str(log),
         "bytes": li.size,
         "complete": li.complete,
+        "verified": li.verified,
         "truncated": li.truncated,
         "truncated_at": li.truncated_at,
         "problem": li.problem,
+        "problems": li.problems,
+        "checked": li.checked,
         "duration_s": (max(lasts) - min(firsts)) / 1e9 if lasts else 0.0,
         "run": li.run_raw,
         "config": "present" if li.config_yaml else (li.config_problem or "absent"),
@@ -52,8 +61,18 @@ def info(
     if as_json:
         typer.echo(json.dumps(data, indent=2))
         return
-    state = "complete" if li.complete and not li.truncated else li.describe_truncation()
+    # "complete" only when the footer was reached and every applicable cross-check and CRC agreed.
+    if li.truncated:
+        state = li.describe_truncation()
+    elif not li.complete:
+        state = "incomplete: no footer"
+    elif li.problems:
+        state = f"NOT intact: {li.describe_problems()}"
+    else:
+        state = "complete"
     typer.echo(f"{log}: {li.size} bytes, {state}")
+    if li.checked:
+        typer.echo(f"checked: {', '.join(dict.fromkeys(li.checked))}")
     typer.echo(f"duration: {data['duration_s']:.3f} s; config: {data['config']}")
     for key in ("command", "version", "git_commit", "start_time_utc", "interface", "channel", "rate_hz"):
         if li.run_raw.get(key):
@@ -83,3 +102,5 @@ def recover_cmd(
         "input was complete" if res.truncated_at is None else f"input stopped at byte {res.truncated_at}: {res.problem}"
     )
     typer.echo(f"{dst}: {res.messages} messages recovered ({where})")
+    for problem in res.problems:
+        typer.echo(f"warning: input: {problem}")

@@ -12,14 +12,30 @@ from typing import Annotated, Any
 
 import typer
 
-from acrobot_hil.cli.common import default_log_path, resolve_config, with_overrides
+from acrobot_hil.cli.common import announce, default_log_path, resolve_config, with_overrides
 from acrobot_hil.cli.controllers import HELP, check_controllers
 from acrobot_hil.cli.errors import fail
+
+EXPERIMENTS = ("balance", "sysid")
+SYSID_DURATION = 30.0  # s: enough windows for the identification's condition number and a held-out quarter
+
+
+def sysid_overrides(cfg: Any) -> dict[str, Any]:
+    """What `--experiment sysid` changes: the excitation as controller, the envelope measured from hanging, and
+    (for the built-in emulator) a start hanging at rest. A config that sets emulator.initial keeps its own."""
+    import math
+
+    out: dict[str, Any] = {"controller": {"kind": "sysid"}, "limits": {"posture": "hanging"}}
+    if cfg.emulator.initial is None:
+        hanging = {"theta_p": math.pi, "theta_a": 0.0, "omega_p": 0.0, "omega_a": 0.0}
+        out["emulator"] = {"initial": hanging}
+    return out
 
 
 def run(
     config: Annotated[
-        Path | None, typer.Option("--config", "-c", help="Config file (default configs/paper.yaml).")
+        Path | None,
+        typer.Option("--config", "-c", help="Config file (default configs/paper.yaml, else the packaged copy)."),
     ] = None,
     interface: Annotated[
         str | None, typer.Option("--interface", help="python-can interface: socketcan, pcan, kvaser, virtual, ...")
@@ -40,16 +56,55 @@ def run(
         bool | None, typer.Option("--realtime/--no-realtime", help="Try SCHED_FIFO, mlockall, frozen GC.")
     ] = None,
     status: Annotated[bool, typer.Option("--status/--no-status", help="Live one-line status.")] = True,
+    experiment: Annotated[
+        str,
+        typer.Option(
+            help="balance (default), or sysid: hanging at rest, the identification multisine "
+            "(controller.sysid), angle limits measured from hanging, 30 s unless --duration."
+        ),
+    ] = "balance",
+    live: Annotated[
+        bool,
+        typer.Option(
+            "--live", help="Serve the run's topics over the Foxglove WebSocket protocol at [HOST:PORT] (loopback)."
+        ),
+    ] = False,
+    # typer has no option with an optional value: `--live [HOST:PORT]` is a flag and an optional argument.
+    live_at: Annotated[
+        str | None,
+        typer.Argument(
+            metavar="HOST:PORT",
+            help="Address for --live (default 127.0.0.1:8765; port 0: any free port).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Boot the drive and encoder, balance the Acrobot, stop safely, and log everything to MCAP."""
+    from acrobot_hil.live.server import LiveAddress, parse_address
     from acrobot_hil.runtime.service import RunOptions, format_summary, run_service
 
-    cfg = resolve_config(config)
+    live_address: LiveAddress | None = None
+    if live_at is not None and not live:
+        fail(f"unexpected argument {live_at!r} (an address is for --live: `run --live {live_at}`)")
+    if live:
+        try:
+            live_address = parse_address(live_at or "")
+        except ValueError as err:
+            fail(f"--live: {err}")
+    if experiment not in EXPERIMENTS:
+        fail(f"--experiment: expected {' or '.join(EXPERIMENTS)}, got {experiment!r}")
+    if experiment == "sysid" and controller is not None:
+        fail("--controller: --experiment sysid drives the elbow with its own excitation (controller.kind: sysid)")
+    cfg, source = resolve_config(config)
     overrides: dict[str, Any] = {}
     runtime: dict[str, Any] = {}
     if controller is not None:
         check_controllers([controller])
         overrides["controller"] = {"kind": controller}
+    if experiment == "sysid":
+        overrides.update(sysid_overrides(cfg))
+        if duration is None:
+            runtime["duration"] = SYSID_DURATION
     if rate is not None:
         overrides["bus"] = {"cycle_rate": rate}
     if duration is not None:
@@ -68,7 +123,14 @@ def run(
     if iface is not None and interface is None:
         interface = cfg.bus.interface if cfg.bus.interface != "virtual" else "socketcan"
     path = out if out is not None else default_log_path("run")
-    opts = RunOptions(interface=interface, channel=iface, out=path, dry_run=dry_run, show_status=status)
+    announce(source)
+    from acrobot_hil.control.torque_bound import torque_bound_note
+
+    if (note := torque_bound_note(cfg)) is not None:
+        typer.echo(note, err=True)  # the controller's own |τ_a| bound is below limits.torque
+    opts = RunOptions(
+        interface=interface, channel=iface, out=path, dry_run=dry_run, show_status=status, live=live_address
+    )
     outcome = run_service(cfg, opts, echo=lambda line: typer.echo(line, err=True))
     if outcome.summary:
         typer.echo(format_summary(outcome.summary))

@@ -8,13 +8,14 @@ from typing import Annotated, Any
 
 import typer
 
-from acrobot_hil.cli.common import default_log_path, resolve_config, with_overrides
+from acrobot_hil.cli.common import announce, default_log_path, resolve_config, with_overrides
 from acrobot_hil.cli.controllers import HELP, check_controllers
 
 
 def sim(
     config: Annotated[
-        Path | None, typer.Option("--config", "-c", help="Config file (default configs/paper.yaml).")
+        Path | None,
+        typer.Option("--config", "-c", help="Config file (default configs/paper.yaml, else the packaged copy)."),
     ] = None,
     theta_p_deg: Annotated[float | None, typer.Option(help="Initial passive angle (deg).")] = None,
     theta_a_deg: Annotated[float | None, typer.Option(help="Initial active angle (deg).")] = None,
@@ -27,7 +28,7 @@ def sim(
     from acrobot_hil.control import make_controller
     from acrobot_hil.sim.run import run_logged_sim, summary_lines
 
-    cfg = resolve_config(config)
+    cfg, source = resolve_config(config)
     sim_over: dict[str, Any] = {}
     if theta_p_deg is not None or theta_a_deg is not None:
         init = cfg.sim.initial.model_dump()
@@ -46,6 +47,11 @@ def sim(
         overrides["controller"] = {"kind": controller}
     cfg = with_overrides(cfg, overrides)
     path = out if out is not None else default_log_path(f"sim-{cfg.controller.kind}")
+    announce(source)
+    from acrobot_hil.control.torque_bound import torque_bound_note
+
+    if (note := torque_bound_note(cfg)) is not None:
+        typer.echo(note, err=True)  # the controller's own |τ_a| bound is below limits.torque
     result, stats = run_logged_sim(cfg, make_controller(cfg.controller.kind, cfg), path)
     for line in summary_lines(cfg, result):
         typer.echo(line)
@@ -54,7 +60,8 @@ def sim(
 
 def reproduce(
     config: Annotated[
-        Path | None, typer.Option("--config", "-c", help="Base config (default configs/paper.yaml).")
+        Path | None,
+        typer.Option("--config", "-c", help="Base config (default configs/paper.yaml, else the packaged copy)."),
     ] = None,
     out_dir: Annotated[Path, typer.Option(help="Where the logs, plots and table go.")] = Path("logs/paper"),
     controllers: Annotated[str, typer.Option(help="Comma-separated controllers.")] = "kapitza-literal,kapitza,lqr",
@@ -65,7 +72,9 @@ def reproduce(
 
     kinds = tuple(k.strip() for k in controllers.split(",") if k.strip())
     check_controllers(kinds, "--controllers")
-    rows = run_cases(resolve_config(config), kinds, out_dir)
+    base, source = resolve_config(config)
+    announce(source)
+    rows = run_cases(base, kinds, out_dir)
     table = markdown_table(rows)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "results.md").write_text(table + "\n", encoding="utf-8")

@@ -71,10 +71,13 @@ class BusConfig(StrictModel):
         default=300, ge=0, le=65535, description="Heartbeat timeout (ms): 0x1016 of the drive, and the controller's."
     )
     rpdo_timeout_cycles: int = Field(
-        default=10, ge=1, description="Drive faults after this many SYNC cycles without an RPDO (0x1400:05)."
+        default=10, ge=1, le=65535, description="Drive faults after this many SYNC cycles without an RPDO (0x1400:05)."
     )
     sync_timeout_cycles: int = Field(
-        default=50, ge=1, description="Drive faults after this many cycle periods without a SYNC (wall clock)."
+        default=50,
+        ge=1,
+        le=65535,
+        description="Drive faults after this many cycle periods without a SYNC (wall clock).",
     )
     sync_counter_overflow: int = Field(default=0, ge=0, le=240, description="0x1019: 0 = SYNC without counter.")
     drive_counts_per_rev: int = Field(default=131072, gt=0, description="0x6064 counts per joint revolution.")
@@ -95,6 +98,12 @@ class BusConfig(StrictModel):
             raise ValueError(f"cycle period 1/{self.cycle_rate} Hz must be a whole number of µs (0x1006)")
         if self.sync_counter_overflow == 1:
             raise ValueError("sync_counter_overflow must be 0 or 2..240")
+        # 0x1400:05 (the drive's RPDO event timer) is u16 ms: a longer deadline cannot be written.
+        if self.rpdo_timeout_cycles * period_us > 65_535_000:
+            raise ValueError(
+                f"rpdo_timeout_cycles × cycle period must be at most 65535 ms (0x1400:05), "
+                f"got {self.rpdo_timeout_cycles} cycles"
+            )
         return self
 
     @property

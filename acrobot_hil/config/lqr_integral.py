@@ -19,6 +19,7 @@ class LqrIntegralGains(StrictModel):
     r: PositiveFloat = 0.01
     integral_limit: PositiveFloat = Field(default=2.0, description="Clamp on |∫θ_p dt| (rad·s), anti-windup.")
     torque_limit: PositiveFloat | None = Field(
-        default=150.0,
-        description="Torque (N·m) above which the integrator stops (conditional integration); None = limits.torque.",
+        default=None,
+        description="Torque (N·m) above which the integrator stops (conditional integration); "
+        "None = limits.torque, and never above it.",
     )

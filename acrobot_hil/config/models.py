@@ -12,9 +12,11 @@ from typing import Literal
 
 from pydantic import Field, PositiveFloat, model_validator
 
-from acrobot_hil.config.base import NonNegFloat, StrictModel
+from acrobot_hil.config.base import MAX_SIM_DURATION, NonNegFloat, StrictModel
+from acrobot_hil.config.estimator import EstimatorSettings
 from acrobot_hil.config.lqr_integral import LqrIntegralGains
 from acrobot_hil.config.mpc import MpcSettings
+from acrobot_hil.config.sysid import ExcitationSettings
 
 
 class Friction(StrictModel):
@@ -76,7 +78,9 @@ class PostureLoop(StrictModel):
     (eqs 25–28) leaves the posture and the angular momentum about the base unregulated at
     first order (a double zero eigenvalue at upright); this term closes that loop. Defaults: the
     θ_a/θ̇_a gains that minimise the spectral abscissa of the closed loop linearised at upright on
-    the section IV plant (slowest mode −0.39 1/s); θ_p/θ̇_p feeds are off.
+    the section IV plant, rounded to 3 decimals (``acrobot_hil.control.tuning.tune_posture``:
+    −0.00879, −0.02291 s, slowest mode −0.401 1/s; −0.392 1/s at the rounded gains); θ_p/θ̇_p
+    feeds are off.
     """
 
     k_a: float = Field(default=-0.009, description="θ_sdes gain on θ_a (rad/rad).")
@@ -143,12 +147,13 @@ class PflGains(StrictModel):
 
 
 class ControllerConfig(StrictModel):
-    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral", "mpc"] = "kapitza"
+    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral", "mpc", "sysid"] = "kapitza"
     kapitza: KapitzaGains = KapitzaGains()
     lqr: LqrWeights = LqrWeights()
     pfl: PflGains = PflGains()
     lqr_integral: LqrIntegralGains = LqrIntegralGains()
     mpc: MpcSettings = MpcSettings()
+    sysid: ExcitationSettings = ExcitationSettings()
     model: PlantParams | None = Field(
         default=None, description="The controller's model of the plant; None = the plant itself."
     )
@@ -159,9 +164,30 @@ class Limits(StrictModel):
 
     torque: PositiveFloat = Field(default=500.0, description="|τ_a| clamp (N·m).")
     joint_velocity: PositiveFloat = Field(default=30.0, description="|θ̇_p|, |θ̇_a| limit (rad/s).")
-    theta_p_max: PositiveFloat = Field(default=math.radians(120.0), description="|θ_p| limit (rad).")
+    posture: Literal["upright", "hanging"] = Field(
+        default="upright",
+        description="Equilibrium the angle limits are measured from: upright (balance) or hanging (sysid runs).",
+    )
+    theta_p_max: PositiveFloat = Field(
+        default=math.radians(120.0), description="|θ_p| limit (rad), from the posture's equilibrium."
+    )
     theta_a_max: PositiveFloat = Field(default=math.radians(170.0), description="|θ_a| limit (rad).")
-    com_angle_max: PositiveFloat = Field(default=math.radians(90.0), description="|θ_s| limit (rad).")
+    com_angle_max: PositiveFloat = Field(
+        default=math.radians(90.0), description="|θ_s| limit (rad), from the posture's equilibrium."
+    )
+    torque_tracking_tolerance: PositiveFloat = Field(
+        default=50.0, description="Largest |measured − commanded| drive torque (N·m) the run tolerates."
+    )
+    torque_tracking_time: float = Field(
+        default=0.05, gt=0.0, le=60.0, description="How long (s) the torque error may exceed its tolerance."
+    )
+    torque_tracking_lag_cycles: int = Field(
+        default=2,
+        ge=1,
+        le=100,
+        description="Cycles from an RPDO to the TPDO that reports its torque (CiA-402 CST: applied at the "
+        "next SYNC, reported at the one after).",
+    )
 
 
 class InitialState(StrictModel):
@@ -202,15 +228,17 @@ class TipForce(StrictModel):
 
 
 class SimSettings(StrictModel):
-    duration: PositiveFloat = 10.0
-    step: PositiveFloat = Field(default=1e-4, description="RK4 plant step (s).")
-    control_rate: PositiveFloat = Field(default=1000.0, description="Controller rate (Hz), zero-order hold.")
+    duration: PositiveFloat = Field(default=10.0, le=MAX_SIM_DURATION, description="Simulated time (s), at most 1 h.")
+    step: float = Field(default=1e-4, ge=1e-6, le=0.1, description="RK4 plant step (s), 1 µs to 0.1 s.")
+    control_rate: float = Field(
+        default=1000.0, gt=0.0, le=100_000.0, description="Controller rate (Hz), zero-order hold."
+    )
     seed: int = 0
     initial: InitialState = InitialState()
     disturbances: tuple[TipForce, ...] = ()
     torque_saturation: bool = True
     encoder_counts_per_rev: int | None = Field(default=None, gt=0, description="Quantise measured angles.")
-    measurement_delay: NonNegFloat = Field(default=0.0, description="Delay of the measured state (s).")
+    measurement_delay: float = Field(default=0.0, ge=0.0, le=1.0, description="Delay of the measured state (s).")
     angle_noise_std: NonNegFloat = 0.0
     velocity_noise_std: NonNegFloat = 0.0
     torque_noise_std: NonNegFloat = 0.0
@@ -244,6 +272,7 @@ class AcrobotConfig(StrictModel):
     emulator: EmulatorConfig = EmulatorConfig()
     runtime: RuntimeConfig = RuntimeConfig()
     audit: AuditLimits = AuditLimits()
+    estimator: EstimatorSettings = EstimatorSettings()
 
     @property
     def controller_model(self) -> PlantParams:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field, PositiveFloat, PositiveInt
+from pydantic import Field, PositiveFloat
 
 from acrobot_hil.config.base import NonNegFloat, StrictModel
 
@@ -18,15 +18,19 @@ class MpcSettings(StrictModel):
     equilibrium that holds the estimated disturbance (θ_a = 0, the whole Acrobot leaning).
     """
 
-    horizon_steps: PositiveInt = Field(default=30, description="Shooting intervals in the horizon.")
+    # Upper bounds keep the CasADi problem (built when the controller is) a size that builds in seconds.
+    horizon_steps: int = Field(default=30, ge=1, le=1000, description="Shooting intervals in the horizon.")
     step: PositiveFloat = Field(
         default=0.05, description="Interval length (s); also the re-planning period (the plan's input is held)."
     )
-    rk4_substeps: PositiveInt = Field(default=2, description="RK4 steps per interval in the prediction model.")
+    rk4_substeps: int = Field(default=2, ge=1, le=100, description="RK4 steps per interval in the prediction model.")
     q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = (10.0, 1.0, 0.1, 0.1)
     r: PositiveFloat = Field(default=1e-4, description="Weight on τ_a (1/(N·m)² s).")
-    sqp_iterations: PositiveInt = Field(
-        default=1, description="SQP iterations per re-plan; 1 = real-time iteration from the shifted last plan."
+    sqp_iterations: int = Field(
+        default=1,
+        ge=1,
+        le=100,
+        description="SQP iterations per re-plan; 1 = real-time iteration from the shifted last plan.",
     )
     observer_gain: PositiveFloat = Field(
         default=20.0,
@@ -40,7 +44,8 @@ class MpcSettings(StrictModel):
         description="Largest lean (rad) of the equilibrium the plan aims for under a disturbance.",
     )
     torque_limit: PositiveFloat | None = Field(
-        default=150.0, description="|τ_a| bound inside the optimisation (N·m); None = limits.torque."
+        default=None,
+        description="|τ_a| bound inside the optimisation (N·m); None = limits.torque, and never above it.",
     )
     solve: Literal["auto", "inline", "background"] = Field(
         default="auto",

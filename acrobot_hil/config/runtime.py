@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field, PositiveFloat, PositiveInt, model_validator
+from pydantic import Field, PositiveFloat, model_validator
 
-from acrobot_hil.config.base import StrictModel
+from acrobot_hil.config.base import MAX_CYCLES, MAX_RUN_DURATION, MAX_TIMEOUT, StrictModel
 
 
 class JointCalibration(StrictModel):
@@ -58,26 +58,35 @@ class Scheduling(StrictModel):
 
 
 class RuntimeConfig(StrictModel):
-    duration: PositiveFloat = Field(default=10.0, description="Length of the balance phase (s).")
+    duration: float = Field(
+        default=10.0, gt=0.0, le=MAX_RUN_DURATION, description="Length of the balance phase (s), at most 24 h."
+    )
     pacing: Literal["auto", "wall", "lockstep"] = Field(
         default="auto",
         description="auto: the built-in emulator's clock (emulator.clock), wall clock on a real bus; "
         "lockstep: one cycle as soon as the previous one's TPDOs are in (emulator in lockstep only).",
     )
-    boot_timeout: PositiveFloat = Field(default=2.0, description="Wait for each node's boot-up (s).")
-    sdo_timeout: PositiveFloat = Field(default=0.5, description="Wait for each SDO response (s).")
-    state_timeout: PositiveFloat = Field(default=1.0, description="Wait for each CiA-402 transition (s).")
+    boot_timeout: float = Field(default=2.0, gt=0.0, le=MAX_TIMEOUT, description="Wait for each node's boot-up (s).")
+    sdo_timeout: float = Field(default=0.5, gt=0.0, le=MAX_TIMEOUT, description="Wait for each SDO response (s).")
+    state_timeout: float = Field(
+        default=1.0, gt=0.0, le=MAX_TIMEOUT, description="Wait for each CiA-402 transition (s)."
+    )
     tpdo_wait: float = Field(
         default=0.6,
         gt=0.0,
         lt=1.0,
         description="Wall clock: fraction of the period to wait for the TPDOs after SYNC.",
     )
-    lockstep_tpdo_wait: PositiveFloat = Field(
-        default=1.0, description="Lockstep: wait for the first TPDO after SYNC (s); also the wait while stopping."
+    lockstep_tpdo_wait: float = Field(
+        default=1.0,
+        gt=0.0,
+        le=MAX_TIMEOUT,
+        description="Lockstep: wait for the first TPDO after SYNC (s); also the wait while stopping.",
     )
-    lockstep_tpdo_gap: PositiveFloat = Field(
+    lockstep_tpdo_gap: float = Field(
         default=0.5,
+        gt=0.0,
+        le=MAX_TIMEOUT,
         description="Lockstep: once one TPDO of a SYNC is in, wait at most this long (s) for the others "
         "(the nodes send them in one burst, so a longer gap means a lost frame). Long enough to ride "
         "out a stall of a loaded machine, which would otherwise break lockstep's determinism.",
@@ -87,14 +96,24 @@ class RuntimeConfig(StrictModel):
         description="Plausibility: largest change (rad) of a joint angle in one cycle beyond what its rate "
         "explains; a larger jump is an encoder glitch, and the sample is not used.",
     )
-    tpdo_timeout_cycles: PositiveInt = Field(
-        default=3, description="Consecutive cycles without a fresh TPDO from a node before a quick stop."
+    tpdo_timeout_cycles: int = Field(
+        default=3,
+        ge=1,
+        description="Consecutive cycles without a fresh TPDO from a node before a quick stop.",
     )
-    max_consecutive_misses: PositiveInt = Field(
-        default=50, description="Consecutive missed deadlines before a quick stop."
+    max_consecutive_misses: int = Field(
+        default=50, ge=1, description="Consecutive missed deadlines before a quick stop."
     )
-    torque_off_cycles: PositiveInt = Field(default=5, description="Cycles of zero torque before the quick stop.")
-    stop_timeout: PositiveFloat = Field(default=0.5, description="Wait for the drive to leave Operation enabled (s).")
+    torque_off_cycles: int = Field(
+        # Bounded: the run only ends after these cycles, and the loop's buffers grow with them.
+        default=5,
+        ge=1,
+        le=MAX_CYCLES,
+        description="Cycles of zero torque before the quick stop.",
+    )
+    stop_timeout: float = Field(
+        default=0.5, gt=0.0, le=MAX_TIMEOUT, description="Wait for the drive to leave Operation enabled (s)."
+    )
     proximal: JointCalibration = JointCalibration()
     active: JointCalibration = JointCalibration()
     scheduling: Scheduling = Scheduling()

@@ -32,6 +32,7 @@ from scipy.linalg import solve_continuous_are
 
 from acrobot_hil.config.models import AcrobotConfig, PlantParams
 from acrobot_hil.control.batch import BatchController
+from acrobot_hil.control.torque_bound import design_torque_limit
 from acrobot_hil.dynamics import AcrobotModel, JointState, accelerations
 
 _TWO_PI = 2.0 * math.pi
@@ -79,7 +80,7 @@ class LqrIntegralController(BatchController):
         self.gain = lqr_integral_gain(cfg.controller_model, g.q, g.q_integral, g.r)
         self.k = tuple(float(v) for v in self.gain)
         self.integral_limit = g.integral_limit
-        self.torque_limit = g.torque_limit if g.torque_limit is not None else cfg.limits.torque
+        self.torque_limit = design_torque_limit(g.torque_limit, cfg.limits.torque)
         self._z: Any = 0.0
         self._t_last: float | None = None
 

@@ -34,6 +34,7 @@ from acrobot_hil.control.batch import BatchController, wrap, wrap_array
 from acrobot_hil.control.mpc_problem import NX, MpcProblem, Plan, shifted
 from acrobot_hil.control.mpc_stats import MpcStats
 from acrobot_hil.control.observer import MomentumObserver
+from acrobot_hil.control.torque_bound import design_torque_limit
 from acrobot_hil.dynamics import AcrobotModel, JointState
 
 _EPS_T = 1e-9
@@ -65,8 +66,8 @@ class MpcController(BatchController):
         s = cfg.controller.mpc
         self.settings = s
         self.model = AcrobotModel.from_params(cfg.controller_model)
-        limit = cfg.limits.torque if s.torque_limit is None else min(s.torque_limit, cfg.limits.torque)
-        self.problem = MpcProblem(self.model, s, limit)
+        self.torque_limit = design_torque_limit(s.torque_limit, cfg.limits.torque)
+        self.problem = MpcProblem(self.model, s, self.torque_limit)
         self.observer = MomentumObserver(self.model, s.observer_gain)
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mpc") if s.solve == "background" else None
         self._future: Future[tuple[Plan, float, float]] | None = None

@@ -21,6 +21,13 @@ def _mpc(cfg: AcrobotConfig) -> BatchController:
     return MpcController(cfg)
 
 
+def _sysid(cfg: AcrobotConfig) -> BatchController:
+    # The identification experiment's excitation: an open-loop multisine, not a balance law.
+    from acrobot_hil.sysid.excitation import MultisineExcitation
+
+    return MultisineExcitation(cfg)
+
+
 CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "kapitza": KapitzaController,
     "kapitza-literal": KapitzaLiteralController,
@@ -29,14 +36,22 @@ CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "none": ZeroController,
     "lqr-integral": LqrIntegralController,
     "mpc": _mpc,
+    "sysid": _sysid,
 }
 CONTROLLER_KINDS: tuple[str, ...] = tuple(CONTROLLERS)
 
 
-def make_controller(kind: str, cfg: AcrobotConfig) -> BatchController:
-    """Build controller ``kind`` for ``cfg`` (its ``controller_model`` and gains)."""
+def make_controller(kind: str, cfg: AcrobotConfig, *, period: float | None = None) -> BatchController:
+    """Build controller ``kind`` for ``cfg`` (its ``controller_model`` and gains), behind ``cfg.estimator``.
+
+    The estimator stage is composed here, once, so that every driver (offline sim, sweeps, the bus loop) runs
+    the law on the same estimate; ``estimator.kind: none`` (the default) returns the law itself. ``period``: the
+    sample period (s) the controller will be called at, when it is not ``1/sim.control_rate`` (the bus loop's)."""
+    # Imported here: the estimation package builds on control.batch, whose package imports this module.
+    from acrobot_hil.estimation.stage import with_estimator
+
     try:
         factory = CONTROLLERS[kind]
     except KeyError:
         raise ValueError(f"unknown controller {kind!r}; valid kinds: {', '.join(CONTROLLERS)}") from None
-    return factory(cfg)
+    return with_estimator(factory(cfg), cfg, period)

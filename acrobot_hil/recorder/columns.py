@@ -136,20 +136,32 @@ class _NumericLayout:
         return parsed.reshape(n, k)
 
 
-def _numeric_layout(topic: str) -> _NumericLayout | None:
+def _numeric_layout(topic: str, keys: Sequence[str] | None = None) -> _NumericLayout | None:
+    """The layout of payloads with exactly ``keys`` (default: every schema field), in that order."""
     spec = SPECS.get(topic)
     if spec is None:
         return None
+    names = list(spec.fields) if keys is None else list(keys)
     is_string = []
-    for f in spec.fields.values():
-        types = set(f.json_type if isinstance(f.json_type, tuple) else (f.json_type,))
-        if types <= _NUMERIC_TYPES:
+    for name in names:
+        f = spec.fields.get(name)
+        if f is None:
+            return None
+        if f.json_type in _NUMERIC_TYPES:
             is_string.append(False)
-        elif types == {"string"}:
+        elif f.json_type == "string":
             is_string.append(True)
         else:
             return None
-    return _NumericLayout(list(spec.fields), is_string)
+    return _NumericLayout(names, is_string) if names else None
+
+
+def _payload_keys(buf: bytes, start: int, end: int) -> tuple[str, ...] | None:
+    try:
+        obj = json.loads(buf[start:end])
+    except ValueError:
+        return None
+    return tuple(obj) if isinstance(obj, dict) else None
 
 
 @dataclass
@@ -183,7 +195,7 @@ def _read_part(
     reader = LogReader(path, record_size_limit)
     info = reader.info
     objs = set(object_fields)
-    layouts: dict[str, _NumericLayout | None] = {}
+    layouts: dict[Any, _NumericLayout | None] = {}
     pieces: list[_Piece] = []
     for batch in reader.batches(part, nparts):
         try:
@@ -205,7 +217,7 @@ def read_columns(
 ) -> tuple[dict[str, Columns], LogInfo]:
     """Read the named fields of the named topics into numpy arrays, chunk by chunk.
 
-    Numeric fields become float64 (null → NaN, bool → 0/1); names in
+    Numeric fields become float64 (absent, or null in older logs → NaN; bool → 0/1); names in
     ``object_fields`` are kept as Python objects (strings). Topics absent from
     the log are absent from the result. Memory is the size of the requested
     columns plus one chunk per worker. Files over 32 MiB are decoded by
@@ -283,7 +295,7 @@ def _batch_columns(
     batch: _ChunkBatch,
     wanted: Mapping[str, Sequence[str]],
     objs: set[str],
-    layouts: dict[str, _NumericLayout | None],
+    layouts: dict[Any, _NumericLayout | None],
 ) -> dict[str, tuple[np.ndarray, dict[str, np.ndarray]]]:
     buf = batch.buf
     info = reader.info
@@ -301,8 +313,20 @@ def _batch_columns(
             layouts[topic] = _numeric_layout(topic)
         layout = layouts[topic]
         table = None
-        if layout is not None and not (objs & set(wanted[topic])):
-            table = layout.decode(buf, n, int((e - s).sum()))
+        if not (objs & set(wanted[topic])):
+            payload_bytes = int((e - s).sum())
+            if layout is not None:
+                table = layout.decode(buf, n, payload_bytes)
+            if table is None and n:
+                # Absent values are omitted, so a topic may be written with fewer keys than its schema has
+                # (e.g. /acrobot/com without T_s, R_s outside the kapitza law): try the first payload's keys.
+                keys = _payload_keys(buf, int(s[0]), int(e[0]))
+                if keys is not None:
+                    if (topic, keys) not in layouts:
+                        layouts[topic, keys] = _numeric_layout(topic, keys)
+                    layout = layouts[topic, keys]
+                    if layout is not None:
+                        table = layout.decode(buf, n, payload_bytes)
         if table is not None and layout is not None:
             for name in wanted[topic]:
                 if name in layout.keys and layout.keys.index(name) in layout.numeric:

@@ -32,14 +32,18 @@ def start_mcap(
     start_ns: int,
     chunk_size: int,
     compression: CompressionType,
+    channels: topics.ChannelTable | None = None,
 ) -> tuple[Writer, dict[str, int]]:
-    """Open an MCAP writer on ``file`` with every topic's schema and channel; returns it and topic → channel id."""
+    """Open an MCAP writer on ``file`` with a schema and channel per declared topic; returns it and topic → channel id.
+
+    ``channels``: ``topics.channel_table(...)`` (the writer process gets it from its parent); None = every topic.
+    """
     writer = Writer(file, chunk_size=chunk_size, compression=compression)
     writer.start(profile=PROFILE, library="acrobot-hil recorder")
     channel_of: dict[str, int] = {}
-    for spec in topics.SPECS.values():
-        schema_id = writer.register_schema(spec.schema_name, "jsonschema", spec.schema_bytes())
-        channel_of[spec.name] = writer.register_channel(spec.name, "json", schema_id)
+    for name, schema_name, schema in topics.channel_table() if channels is None else channels:
+        schema_id = writer.register_schema(schema_name, "jsonschema", schema)
+        channel_of[name] = writer.register_channel(name, "json", schema_id)
     writer.add_metadata(RUN_METADATA_NAME, dict(run_metadata))
     if config_yaml is not None:
         crc = f"{zlib.crc32(config_yaml.encode()):08x}"
@@ -78,14 +82,18 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
 
 
-def _finite(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
+def _present(obj: Any) -> Any:
+    """``obj`` without None or non-finite values: such keys are omitted (absent = not available); in a list
+    they stay, as null, to keep positions."""
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: _present(v) for k, v in obj.items() if v is not None and not _non_finite(v)}
     if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
+        return [None if _non_finite(v) else _present(v) for v in obj]
     return obj
+
+
+def _non_finite(v: Any) -> bool:
+    return isinstance(v, float) and not math.isfinite(v)
 
 
 # One encoder for the process: json.dumps() with options builds a new one per call.
@@ -94,8 +102,11 @@ _LAX_ENCODER = json.JSONEncoder(default=_json_default)
 
 
 def encode(msg: Mapping[str, Any]) -> bytes:
-    """Compact JSON; non-finite floats become null (JSON has no NaN)."""
+    """Compact JSON in which a None or non-finite value's key is omitted (JSON has no NaN; schemas have no null)."""
     try:
-        return _ENCODER.encode(msg).encode()
-    except ValueError:
-        return _ENCODER.encode(_finite(json.loads(_LAX_ENCODER.encode(msg)))).encode()
+        text = _ENCODER.encode(msg)
+    except ValueError:  # a non-finite float (numpy ones included, via the lax encoder's round trip)
+        return _ENCODER.encode(_present(json.loads(_LAX_ENCODER.encode(msg)))).encode()
+    if ":null" in text:  # a None value (or a string that contains ':null': the slow path is right for it too)
+        return _ENCODER.encode(_present(json.loads(text))).encode()
+    return text.encode()

@@ -15,6 +15,13 @@ a SIGKILL could leak, and no resource-tracker process. The child is a fresh
 interpreter started with ``subprocess`` (see ``writerproc`` for why not
 multiprocessing's start methods). Start-up costs a few hundred milliseconds,
 paid in ``open()``, never in the loop.
+
+The child runs isolated (``python -I``): the current directory, PYTHON* variables
+and the user site are not on its import path, so a ``./mcap/`` or ``./json.py``
+planted where ``sim`` or ``run`` is started never runs in it. It imports
+acrobot_hil from this very checkout by file location (only the package, not the
+folder around it), whatever ``sys.path`` tricks the parent used; everything else
+comes from the interpreter's own site-packages.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from multiprocessing import Pipe
 from pathlib import Path
 from typing import Any
@@ -38,12 +45,19 @@ from mcap.writer import CompressionType
 import acrobot_hil
 from acrobot_hil.config.loader import dump_config
 from acrobot_hil.config.models import AcrobotConfig
-from acrobot_hil.recorder import ring, topics
+from acrobot_hil.recorder import ring, topics, writerproc
 from acrobot_hil.recorder.metadata import RunMetadata
-from acrobot_hil.recorder.writer import Recorder, RecorderError, RecorderStats
+from acrobot_hil.recorder.writer import Recorder, RecorderError, RecorderStats, topic_error
 
 _MAX_RING = 1 << 26  # bytes; the record-count limit (queue_size) usually binds first
 _BYTES_PER_RECORD = 160  # ring bytes reserved per queue_size slot (a pickled CAN frame is ~150 B)
+
+
+def _prefault(buf: memoryview) -> None:
+    # Touch every page now, in open(): otherwise the loop's log() takes a page fault (a page allocated and
+    # zeroed by the kernel) each time the ring's head first reaches a new page.
+    for offset in range(0, len(buf), mmap.PAGESIZE):
+        buf[offset] = 0
 
 
 def _memory_file(size: int) -> int:
@@ -57,12 +71,24 @@ def _memory_file(size: int) -> int:
     return fd
 
 
-def _child_env() -> dict[str, str]:
-    # The child must import this very checkout of acrobot_hil, whatever sys.path tricks the parent used.
-    root = str(Path(acrobot_hil.__file__).resolve().parent.parent)
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH", "")) if p)
-    return env
+# Run by ``python -I -c``: sys.argv is ["-c", PACKAGE_DIR, CONN_FD, MEM_FD]. The package is registered from
+# its own folder, so nothing else in the folder above it (a checkout may hold anything) becomes importable.
+_BOOTSTRAP = """\
+import importlib.util, sys
+pkg = sys.argv.pop(1)
+spec = importlib.util.spec_from_file_location("acrobot_hil", pkg + "/__init__.py", submodule_search_locations=[pkg])
+mod = importlib.util.module_from_spec(spec)
+sys.modules["acrobot_hil"] = mod
+spec.loader.exec_module(mod)
+from acrobot_hil.recorder.writerproc import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def writer_command(conn_fd: int, mem_fd: int) -> list[str]:
+    """The writer process's command line: isolated mode, this checkout's package by path."""
+    pkg = str(Path(acrobot_hil.__file__).resolve().parent)
+    return [sys.executable, "-I", "-c", _BOOTSTRAP, pkg, str(conn_fd), str(mem_fd)]
 
 
 class ProcessRecorder(Recorder):
@@ -81,13 +107,20 @@ class ProcessRecorder(Recorder):
         start_timeout: float = 60.0,
         batch: int | None = None,  # accepted so callers can switch backends; tunes the thread backend only
         yield_s: float | None = None,  # likewise
+        declare: Collection[str] | None = None,
+        writer_idle: bool = True,
+        writer_poll_s: float = writerproc.POLL_S,
     ) -> None:
         if queue_size < 1:
             raise ValueError("queue_size must be at least 1")
+        channels = topics.channel_table(declare)  # built here: the child must not import the safety package
         self.path = Path(path)
         self.metadata = metadata
         self._max = queue_size
-        self._topic_table = {name: (i, ring.CODECS[i]) for i, name in enumerate(topics.ALL_TOPICS)}
+        self._declared = tuple(name for name, _, _ in channels)
+        self._topic_table = {
+            name: (i, ring.CODECS[i]) for i, name in enumerate(topics.ALL_TOPICS) if name in self._declared
+        }
         self._lock = threading.Lock()  # producers among themselves; stats vs close
         self._closed = False
         self._dropped = 0
@@ -104,20 +137,19 @@ class ProcessRecorder(Recorder):
             os.close(memfd)
             raise
         self._buf = memoryview(self._mem)
+        _prefault(self._buf)
         self._ring = ring.RingProducer(self._buf, capacity)
         self._conn, child = Pipe(duplex=True)
         yaml = dump_config(config) if config is not None else None
         setup: tuple[Any, ...] = (capacity, str(self.path), metadata.to_mcap(), yaml, metadata.start_ns)
-        setup += (flush_interval, fsync, chunk_size, compression)
-        cmd = [sys.executable, "-m", "acrobot_hil.recorder.writerproc", str(child.fileno()), str(memfd)]
+        setup += (flush_interval, fsync, chunk_size, compression, channels, writer_idle, writer_poll_s)
+        cmd = writer_command(child.fileno(), memfd)
         self._proc: subprocess.Popen[bytes] | None = None
         reply: Any
         fds = (child.fileno(), memfd)
         try:
             # New session: Ctrl-C and job-control signals meant for the terminal's process group do not reach it.
-            self._proc = subprocess.Popen(
-                cmd, pass_fds=fds, env=_child_env(), stdin=subprocess.DEVNULL, start_new_session=True
-            )
+            self._proc = subprocess.Popen(cmd, pass_fds=fds, stdin=subprocess.DEVNULL, start_new_session=True)
         except OSError as err:
             reply = ("error", f"writer process failed to start: {err}")
         finally:
@@ -155,7 +187,7 @@ class ProcessRecorder(Recorder):
         """Copy one record into the ring; never waits for the writer. ``t`` is seconds since run start."""
         entry = self._topic_table.get(topic)
         if entry is None:
-            raise ValueError(f"unknown topic {topic!r}; known topics: {', '.join(topics.ALL_TOPICS)}")
+            raise ValueError(topic_error(topic, self._declared))
         index, codec = entry
         values = None if codec is None else ring.fixed_values(codec, msg)
         with self._lock:
@@ -167,7 +199,7 @@ class ProcessRecorder(Recorder):
                     stored: bool | None = None
                     if values is not None:
                         try:
-                            if None in values:  # a nullable number travels as NaN (both are written as null)
+                            if None in values:  # a None number travels as NaN (the writer omits the key for both)
                                 values = tuple(math.nan if v is None else v for v in values)
                             stored = r.put_fixed(index, t, codec, values)  # type: ignore[arg-type]
                         except (struct.error, TypeError, ValueError, OverflowError):

@@ -1,9 +1,16 @@
-"""Rewrite a truncated or damaged log into a valid, indexed MCAP file (`acrobot-hil log recover`)."""
+"""Rewrite a truncated or damaged log into a valid, indexed MCAP file (`acrobot-hil log recover`).
+
+The output is written to a new temporary file in the destination's folder, created with
+O_CREAT|O_EXCL|O_NOFOLLOW (``tempfile.mkstemp``), and renamed over the destination with
+``os.replace``: a planted symlink (``DST.partial`` or ``DST`` itself) is never followed, its target
+never written; a symlink at ``DST`` is replaced by the file, not written through.
+"""
 
 from __future__ import annotations
 
 import os
 import struct
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +29,8 @@ class RecoverResult:
     truncated_at: int | None
     problem: str | None
     complete: bool
+    problems: list[str]
+    unknown_channel_messages: int = 0
 
 
 def _messages(buf: bytes) -> Iterator[tuple[int, int, int, int, bytes]]:
@@ -41,13 +50,22 @@ def _messages(buf: bytes) -> Iterator[tuple[int, int, int, int, bytes]]:
 
 def recover(src: Path, dst: Path) -> RecoverResult:
     """Copy every readable record of ``src`` into a new, finished MCAP file ``dst``."""
-    if Path(src).resolve() == Path(dst).resolve():
+    src, dst = Path(src), Path(dst)
+    if dst.exists() and src.resolve() == dst.resolve():
         raise LogError(f"{dst}: refusing to overwrite the input file")
     reader = LogReader(src)
-    tmp = dst.with_name(dst.name + ".partial")
-    n = 0
+    folder = dst.parent if str(dst.parent) else Path(".")
     try:
-        with open(tmp, "wb") as f:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".partial", dir=folder)
+    except OSError as err:
+        raise LogError(f"{dst}: cannot write: {err.strerror or err}") from None
+    tmp = Path(tmp_name)
+    n = unknown = 0
+    try:
+        with os.fdopen(fd, "wb") as f:
+            mask = os.umask(0)  # mkstemp creates 0600; the log gets the mode a plain create would give it
+            os.umask(mask)
+            os.fchmod(f.fileno(), 0o666 & ~mask)
             w = Writer(f, compression=CompressionType.ZSTD)
             w.start(profile="", library="acrobot-hil log recover")
             schema_ids: dict[int, int] = {}
@@ -73,12 +91,16 @@ def recover(src: Path, dst: Path) -> RecoverResult:
                         if cid in channel_ids:
                             w.add_message(channel_ids[cid], log_time, data, pub, seq)
                             n += 1
+                        else:
+                            unknown += 1  # also in reader.info.problems: no Channel record defines it
                 except ValueError as err:
                     reader.info.truncated_at = batch.offset
                     reader.info.problem = f"damaged chunk at byte {batch.offset}: {err}"
                     break
             for rec in reader.metadata_records[n_meta:]:
                 w.add_metadata(rec.name, dict(rec.metadata))
+            for att in reader.attachment_records[n_att:]:
+                w.add_attachment(att.create_time, att.log_time, att.name, att.media_type, att.data)
             info = reader.info
             w.add_metadata(
                 RECOVERED_METADATA_NAME,
@@ -86,17 +108,17 @@ def recover(src: Path, dst: Path) -> RecoverResult:
                     "source": str(src),
                     "truncated_at": "" if info.truncated_at is None else str(info.truncated_at),
                     "problem": info.problem or "",
+                    "problems": "; ".join(info.problems),
                     "messages": str(n),
                 },
             )
             w.finish()  # type: ignore[no-untyped-call]
             f.flush()
             os.fsync(f.fileno())
-        os.replace(tmp, dst)
+        os.replace(tmp, dst)  # renames over a symlink at dst; never writes through one
     except OSError as err:
-        tmp.unlink(missing_ok=True)
         raise LogError(f"{dst}: cannot write: {err.strerror or err}") from None
     finally:
-        if tmp.exists():
-            tmp.unlink()
-    return RecoverResult(n, reader.info.truncated_at, reader.info.problem, reader.info.complete)
+        tmp.unlink(missing_ok=True)
+    info = reader.info
+    return RecoverResult(n, info.truncated_at, info.problem, info.complete, list(info.problems), unknown)

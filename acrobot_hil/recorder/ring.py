@@ -13,8 +13,9 @@ Layout: a 256-byte header of u64 counters, then ``capacity`` bytes of records,
 each 8-byte aligned: ``<I length, B kind, B channel, 2x pad, d t>`` then the
 payload. ``kind`` says how the payload was serialised: fixed numeric fields packed
 with the topic's struct (cheap, no allocation of a dict on the consumer side
-until it encodes JSON), or a pickle of the message for topics with strings or
-for any message that does not match its topic's fixed layout.
+until it encodes JSON; a None number travels as NaN), or a pickle of
+the message for topics with strings or for any message that does not match its
+topic's fixed layout.
 """
 
 from __future__ import annotations
@@ -69,20 +70,17 @@ class TopicCodec:
 
 
 def _codec(spec: topics.TopicSpec) -> TopicCodec | None:
-    if spec.optional:
-        return None
     fmt, bools = "", []
     for i, f in enumerate(spec.fields.values()):
-        kinds = f.json_type if isinstance(f.json_type, tuple) else (f.json_type,)
-        if kinds == ("number", "null"):
-            fmt += "d"  # null travels as NaN; the JSON encoder writes both as null
-        elif kinds == ("integer",):
+        if f.json_type == "number":
+            fmt += "d"  # a None number travels as NaN; the JSON side omits the key for both
+        elif f.json_type == "integer" and f.required:
             fmt += "q"
-        elif kinds == ("boolean",):
+        elif f.json_type == "boolean" and f.required:
             fmt += "b"
             bools.append(i)
         else:
-            return None  # strings, nullable integers: pickle
+            return None  # strings, integers or booleans that may be absent: pickle
     return TopicCodec(tuple(spec.fields), fmt, tuple(bools))
 
 
@@ -122,27 +120,29 @@ class FixedJson:
     """Compact JSON straight from a fixed-layout record, without building a dict (the writer's hot path).
 
     Same text as ``mcapfile.encode`` of the equivalent dict: floats by ``repr`` (as the json module
-    does), non-finite floats as null, booleans as true/false.
+    does), a non-finite float's key omitted, booleans as true/false.
     """
 
-    __slots__ = ("kinds", "template", "unpack")
+    __slots__ = ("kinds", "prefixes", "unpack")
 
     def __init__(self, codec: TopicCodec) -> None:
-        self.template = "{" + ",".join(f'"{k}":%s' for k in codec.keys) + "}"
+        self.prefixes = tuple(f'"{k}":' for k in codec.keys)
         self.kinds = codec.packer.format.lstrip("<")
         self.unpack = codec.record.unpack_from
 
     def __call__(self, record: bytes) -> bytes:
         out: list[str] = []
-        for kind, v in zip(self.kinds, self.unpack(record)[4:], strict=True):
+        for prefix, kind, v in zip(self.prefixes, self.kinds, self.unpack(record)[4:], strict=True):
             if kind == "d":
                 text = repr(v)
-                out.append("null" if text[-1] in "nf" else text)  # nan, inf, -inf; finite reprs end in a digit
+                if text[-1] in "nf":  # nan, inf, -inf (finite reprs end in a digit): absent
+                    continue
+                out.append(prefix + text)
             elif kind == "b":
-                out.append("true" if v else "false")
+                out.append(prefix + ("true" if v else "false"))
             else:
-                out.append(repr(v))
-        return (self.template % tuple(out)).encode()
+                out.append(prefix + repr(v))
+        return ("{" + ",".join(out) + "}").encode()
 
 
 FIXED_JSON: tuple[FixedJson | None, ...] = tuple(None if c is None else FixedJson(c) for c in CODECS)

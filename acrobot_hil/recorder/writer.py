@@ -14,6 +14,10 @@ new record is dropped and counted per topic (never silently): the counts are
 in ``stats``, in a ``/recorder/stats`` message about once a second, and in the
 "recorder" metadata record written at close.
 
+Declared topics: ``Recorder.open(..., declare=[...])`` registers a channel only for
+those topics (plus /recorder/stats), so a log declares what it writes; ``log()``
+to an undeclared topic raises ValueError. Without ``declare`` every topic is declared.
+
 Counters are per producing thread (``threading.local``) so that several
 producers (control loop, CAN tap) never race on a shared ``+=``.
 
@@ -30,7 +34,7 @@ import os
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -44,7 +48,7 @@ from acrobot_hil.recorder import topics
 from acrobot_hil.recorder.mcapfile import PROFILE, add_recorder_metadata, encode, start_mcap
 from acrobot_hil.recorder.metadata import RunMetadata
 
-__all__ = ["PROFILE", "Recorder", "RecorderError", "RecorderStats", "ThreadRecorder", "encode"]
+__all__ = ["PROFILE", "Recorder", "RecorderError", "RecorderStats", "ThreadRecorder", "encode", "topic_error"]
 _BATCH = 16  # records encoded per GIL hold in the writer thread (~0.2 ms)
 _YIELD_S = 2e-4  # pause between batches: caps the writer at ~30 k records/s, a 1 kHz run logs ~10 k/s
 
@@ -82,6 +86,13 @@ class _Counters:
         self.dropped_by_topic: dict[str, int] = {}
 
 
+def topic_error(topic: str, declared: Collection[str]) -> str:
+    """Why ``log(topic, ...)`` is refused: a topic outside the contract, or one this log did not declare."""
+    if topic in topics.SPECS:
+        return f"topic {topic!r} was not declared when the recorder was opened; declared: {', '.join(declared)}"
+    return f"unknown topic {topic!r}; known topics: {', '.join(topics.ALL_TOPICS)}"
+
+
 Backend = Literal["thread", "process"]
 DEFAULT_BACKEND: Backend = "process"  # bench/bench_logging.py: less loop jitter than the thread
 
@@ -105,15 +116,16 @@ class Recorder:
         config: AcrobotConfig | None = None,
         queue_size: int = 65536,
         backend: Backend | None = None,
+        declare: Collection[str] | None = None,
         **options: Any,
     ) -> Recorder:
         kind = backend or DEFAULT_BACKEND
         if kind == "thread":
-            return ThreadRecorder(Path(path), metadata, config, queue_size, **options)
+            return ThreadRecorder(Path(path), metadata, config, queue_size, declare=declare, **options)
         if kind == "process":
             from acrobot_hil.recorder.procwriter import ProcessRecorder
 
-            return ProcessRecorder(Path(path), metadata, config, queue_size, **options)
+            return ProcessRecorder(Path(path), metadata, config, queue_size, declare=declare, **options)
         raise ValueError(f"unknown recorder backend {backend!r}; known: thread, process")
 
     def log(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
@@ -156,9 +168,11 @@ class ThreadRecorder(Recorder):
         compression: CompressionType = CompressionType.ZSTD,
         batch: int = _BATCH,
         yield_s: float = _YIELD_S,
+        declare: Collection[str] | None = None,
     ) -> None:
         if queue_size < 1:
             raise ValueError("queue_size must be at least 1")
+        channels = topics.channel_table(declare)  # ValueError for an unknown name, before any file is made
         self.path = Path(path)
         self.metadata = metadata
         self._start_ns = metadata.start_ns
@@ -185,7 +199,7 @@ class ThreadRecorder(Recorder):
             raise RecorderError(f"{self.path}: cannot open for writing: {err.strerror or err}") from None
         yaml = dump_config(config) if config is not None else None
         self._writer, self._channel_of = start_mcap(
-            self._file, metadata.to_mcap(), yaml, self._start_ns, chunk_size, compression
+            self._file, metadata.to_mcap(), yaml, self._start_ns, chunk_size, compression, channels
         )
         self._flush_to_disk()
         self._thread = threading.Thread(target=self._run, name="mcap-recorder", daemon=True)
@@ -210,7 +224,7 @@ class ThreadRecorder(Recorder):
         """
         cid = self._channel_of.get(topic)
         if cid is None:
-            raise ValueError(f"unknown topic {topic!r}; known topics: {', '.join(topics.ALL_TOPICS)}")
+            raise ValueError(topic_error(topic, self._channel_of))
         c = self._counters()
         if self._closed or len(self._queue) >= self._max:
             c.dropped += 1

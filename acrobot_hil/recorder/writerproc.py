@@ -1,9 +1,11 @@
 """The recorder's writer process: takes records out of the shared ring, encodes JSON, writes MCAP.
 
-Started by ``procwriter.ProcessRecorder`` as ``python -m acrobot_hil.recorder.writerproc
-CONN_FD MEM_FD``: a fresh interpreter (no fork of a threaded, possibly real-time
+Started by ``procwriter.ProcessRecorder`` as ``python -I -c BOOTSTRAP PACKAGE_DIR CONN_FD
+MEM_FD`` (``procwriter.writer_command``; isolated, so nothing in the current directory
+is importable), which calls ``main``: a fresh interpreter (no fork of a threaded, possibly real-time
 parent; no re-import of the parent's main module as multiprocessing's "spawn" does),
-importing only the light modules (no config models). It inherits two descriptors:
+importing only the light modules (no config models, no safety package: the parent
+sends the schemas). It inherits two descriptors:
 a ``multiprocessing.connection`` socket for setup, close and the final counters, and
 the memory file holding the ring. End of file on the socket means the control
 process is gone: then the writer still writes out what is in the ring, flushes the
@@ -27,7 +29,9 @@ from mcap.writer import CompressionType
 from acrobot_hil.recorder import ring, topics
 from acrobot_hil.recorder.mcapfile import add_recorder_metadata, encode, start_mcap
 
-_POLL_S = 0.005  # idle wait for new records or a control message: fewer wake-ups, bigger batches
+# Idle wait for new records (a control message or the parent's death ends it at once): at 1 kHz ~180
+# records per pass, 50 wake-ups a second instead of 200, each one a chance to land on the loop's CPU.
+POLL_S = 0.02
 _DRAIN = 512  # records taken out of the ring per pass
 
 
@@ -42,17 +46,13 @@ def _writer_main(conn: Connection, memfd: int) -> None:
         _Stop.requested = True
 
     signal.signal(signal.SIGTERM, _term)
-    # Lowest ordinary priority: when the control loop's timer fires, the kernel preempts us at once
-    # instead of letting us finish our time slice (the loop's wake-up jitter is what we protect).
-    with contextlib.suppress(AttributeError, OSError):
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    with contextlib.suppress(OSError):
-        os.nice(19)
     try:
         setup = conn.recv()
     except (EOFError, OSError):
         return
-    capacity, path_str, run_metadata, config_yaml, start_ns, flush_interval, fsync, chunk_size, compression = setup
+    capacity, path_str, run_metadata, config_yaml, start_ns, flush_interval, fsync, chunk_size, compression = setup[:9]
+    channels, idle, poll_s = setup[9:]
+    lower_priority(idle)
     path = Path(path_str)
     try:
         mem = mmap.mmap(memfd, ring.HEADER + capacity)
@@ -69,7 +69,8 @@ def _writer_main(conn: Connection, memfd: int) -> None:
         return
     try:
         w = _Writer(conn, buf, capacity, file, path, run_metadata, config_yaml, start_ns, flush_interval, fsync)
-        w.run(chunk_size, CompressionType(compression))
+        w.poll_s = poll_s
+        w.run(chunk_size, CompressionType(compression), channels)
     finally:
         with contextlib.suppress(Exception):
             file.close()
@@ -78,8 +79,23 @@ def _writer_main(conn: Connection, memfd: int) -> None:
             mem.close()
 
 
+def lower_priority(idle: bool) -> None:
+    """Make way for the control loop (its wake-up jitter is what we protect).
+
+    nice 19 first, then SCHED_IDLE where allowed (``idle``): a CPU running only SCHED_IDLE tasks counts
+    as idle when the kernel places a waking task, so the loop's timer wake-up may land on our CPU and
+    preempts us at once, where a nice-19 task still makes that CPU look busy. An unprivileged process may
+    always lower its own priority like this; where it fails the writer simply keeps nice 19.
+    """
+    with contextlib.suppress(OSError):
+        os.nice(19)
+    if idle:
+        with contextlib.suppress(AttributeError, OSError):
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
 def main(argv: list[str]) -> int:
-    """Entry point of ``python -m acrobot_hil.recorder.writerproc CONN_FD MEM_FD``."""
+    """Entry point: ``argv`` is ``[CONN_FD, MEM_FD]``."""
     conn = Connection(int(argv[0]))
     try:
         _writer_main(conn, int(argv[1]))
@@ -112,13 +128,15 @@ class _Writer:
         self.last_log_time = start_ns
         self.error: str | None = None
         self.parent_pid = os.getppid()
+        self.poll_s = POLL_S
 
-    def run(self, chunk_size: int, compression: CompressionType) -> None:
+    def run(self, chunk_size: int, compression: CompressionType, channels: topics.ChannelTable) -> None:
         try:
             self.mcap, channel_of = start_mcap(
-                self.file, self.run_metadata, self.config_yaml, self.start_ns, chunk_size, compression
+                self.file, self.run_metadata, self.config_yaml, self.start_ns, chunk_size, compression, channels
             )
-            self.cids = [channel_of[name] for name in topics.ALL_TOPICS]
+            # Ring channel index -> MCAP channel id; None for a topic this log does not declare.
+            self.cids: list[int | None] = [channel_of.get(name) for name in topics.ALL_TOPICS]
             self.stats_cid = channel_of[topics.RECORDER_STATS]
             self._flush_to_disk()
         except Exception as err:
@@ -153,7 +171,7 @@ class _Writer:
             if final is not None or gone or _Stop.requested:
                 return final
             try:
-                if self.conn.poll(_POLL_S):
+                if self.conn.poll(self.poll_s):
                     final = self.conn.recv()
             except (EOFError, OSError):
                 gone = True
@@ -182,13 +200,14 @@ class _Writer:
                 fixed = ring.FIXED_JSON[index] if kind == ring.KIND_STRUCT else None
                 data = fixed(payload) if fixed is not None else encode(ring.deserialise(index, kind, payload))
                 log_time = start + round(t * 1e9)
+                cid = cids[index]
             except Exception:
                 self.errors += 1
                 continue
-            if log_time < 0:
+            if log_time < 0 or cid is None:  # the parent refuses undeclared topics; count rather than trust
                 self.errors += 1
                 continue
-            add(cids[index], log_time, data, log_time)
+            add(cid, log_time, data, log_time)
             self.written += 1
             if log_time > self.last_log_time:
                 self.last_log_time = log_time

@@ -12,8 +12,10 @@ their own controller instance inside a :class:`GroupedController`.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, Future, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +24,7 @@ from numpy.typing import NDArray
 from acrobot_hil.config.models import AcrobotConfig, ControllerConfig
 from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import JointState
-from acrobot_hil.sim.batch import BatchController, BatchSettings, CaseParams, Outcome, simulate_batch
+from acrobot_hil.sim.batch import BatchController, BatchResult, BatchSettings, CaseParams, Outcome, simulate_batch
 
 MISMATCH = (0.75, 0.875, 1.125, 1.25)  # the nominal 1.0 level is shared with every category
 
@@ -104,6 +106,7 @@ class StudyResult:
     peak_torque: NDArray[np.float64]
     torque_limit: float = 150.0
     control_rate: float = 1000.0
+    result: BatchResult | None = field(default=None, repr=False)  # the raw batch: final states, raw peaks
 
     def category_scores(self) -> dict[str, float]:
         scores: dict[str, list[bool]] = {}
@@ -179,4 +182,47 @@ def run_study(
     res = simulate_batch(cfg.plant, factory, init, settings, cases, progress=progress)
     ok = (res.outcome == Outcome.CONVERGED).reshape(len(levels), starts)
     peaks = res.peak_torque.reshape(len(levels), starts)
-    return StudyResult(controller, levels, ok, peaks, torque_limit, cfg.sim.control_rate)
+    return StudyResult(controller, levels, ok, peaks, torque_limit, cfg.sim.control_rate, res)
+
+
+def run_studies(
+    cfg: AcrobotConfig,
+    controllers: Sequence[str],
+    *,
+    starts: int = 8,
+    seed: int = 0,
+    duration: float = 10.0,
+    torque_limit: float = 150.0,
+    executor: Executor | None = None,
+    progress: Callable[[str, float], None] | None = None,
+) -> list[StudyResult]:
+    """One :func:`run_study` per controller, in the order given.
+
+    With an ``executor`` each study is one task. A study's batch is never split (its noise is
+    one seeded stream over all its cases), so the results are bit-identical to running here;
+    ``progress(controller, fraction)`` then reports each study only when it is done.
+    """
+    if executor is None:
+        return [
+            run_study(
+                cfg,
+                kind,
+                starts=starts,
+                seed=seed,
+                duration=duration,
+                torque_limit=torque_limit,
+                progress=None if progress is None else functools.partial(progress, kind),
+            )
+            for kind in controllers
+        ]
+    futures: dict[Future[StudyResult], int] = {
+        executor.submit(run_study, cfg, kind, starts=starts, seed=seed, duration=duration, torque_limit=torque_limit): i
+        for i, kind in enumerate(controllers)
+    }
+    out: list[StudyResult | None] = [None] * len(controllers)
+    for fut in as_completed(futures):
+        i = futures[fut]
+        out[i] = fut.result()
+        if progress is not None:
+            progress(controllers[i], 1.0)
+    return [r for r in out if r is not None]

@@ -1,8 +1,9 @@
 """Received frames → the latest feedback values, the comm monitors and the safety log.
 
 One dictionary lookup per frame on its COB-ID; malformed frames (wrong DLC)
-are counted and never used. The controller never sees the emulator's truth
-frames: they go to the log only.
+are counted and never used. SDO requests to the nodes' servers go to the
+foreign-write guard. The controller never sees the emulator's truth frames:
+they go to the log only.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import can
 from acrobot_hil.canopen import TRUTH_COB_ID_BASE, decode_emcy, decode_heartbeat, emcy_name
 from acrobot_hil.canopen.cia402 import Obj
 from acrobot_hil.runtime.layout import BusLayout
-from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, TpdoWatch
+from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, SdoGuard, TpdoWatch
 
 _F2 = struct.Struct("<ff")
 _TRUTH_TAU = struct.Struct("<fL")
@@ -64,6 +65,7 @@ class FrameRouter:
     heartbeat: HeartbeatWatch
     log: SafetyLog
     on_truth: Callable[[Truth], None] | None = None
+    sdo_guard: SdoGuard | None = None  # foreign SDO requests to the nodes (None: not watched)
     fb: Feedback = field(default_factory=Feedback)
     truth: Truth = field(default_factory=Truth)
     bad_frames: int = 0
@@ -127,6 +129,12 @@ class FrameRouter:
                 name = self.layout.nodes.get(node, str(node))
                 reason = f"EMCY {emcy_name(emcy.code)} (0x{emcy.code:04X}) from {name} (node {node})"
                 self.log.add(SafetyEvent("emcy", reason, cycle, trip=True))
+            return False
+        guard = self.sdo_guard
+        if guard is not None and cid in guard.servers:
+            # An echo of a frame this host sent (is_rx False) is not foreign.
+            if msg.is_rx:
+                guard.check(cid, msg.data, cycle, self.log)
             return False
         if TRUTH_COB_ID_BASE <= cid <= TRUTH_COB_ID_BASE + 2 and len(msg.data) == 8:
             t = self.truth

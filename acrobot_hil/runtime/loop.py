@@ -5,13 +5,19 @@ The loop sleeps to it, sends SYNC, waits at most ``tpdo_wait·T`` for the TPDOs
 of this SYNC, computes and sends the RPDO (which the drive applies at the next
 SYNC: one cycle of delay, as CiA-402 synchronous PDOs define it). A cycle whose
 RPDO leaves after the next deadline is a miss; a loop that wakes more than a
-whole period late skips the lost slots (each counted as a miss) instead of
-bursting SYNCs. In lockstep the loop does not sleep: it starts the next cycle as
-soon as the previous one is done, which with the emulator in lockstep gives a
+whole period late skips the lost slots (each counted as a miss, with its true
+lateness and no latency sample) instead of bursting SYNCs, and a stall of
+``max_consecutive_misses`` slots or more stops the run like as many single
+misses. In lockstep the loop does not sleep: it starts the next cycle as soon
+as the previous one is done, which with the emulator in lockstep gives a
 deterministic trajectory.
 
-Everything that is only for the record (recorder, live status) happens after
-the RPDO is out, so it adds nothing to SYNC→RPDO latency.
+Run-time checks beside the envelope: the drive's measured torque against the
+commanded one (``TorqueTracking``), and SDO writes by any other client to an
+object the boot configured (``SdoGuard``; the loop itself sends no SDO).
+
+Everything that is only for the record (recorder, ``--live`` view, status line) happens
+after the RPDO is out, so it adds nothing to SYNC→RPDO latency.
 """
 
 from __future__ import annotations
@@ -20,19 +26,22 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import can
 
 from acrobot_hil.bus import Transport
-from acrobot_hil.canopen import NmtState, State, decode_statusword, heartbeat_message, sync_message
+from acrobot_hil.canopen import NmtState, Obj, State, decode_statusword, heartbeat_message, sync_message
+from acrobot_hil.canopen.cob import Function, cob_id
 from acrobot_hil.canopen.sync import SyncCounter
 from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller
-from acrobot_hil.dynamics import AcrobotModel, JointState
+from acrobot_hil.dynamics import AcrobotModel, JointState, com_state
+from acrobot_hil.estimation.report import estimate_messages, estimate_sources, has_estimates
 from acrobot_hil.joint import JointConverter, JointScale
 from acrobot_hil.recorder import topics
+from acrobot_hil.runtime.boot import configuration
 from acrobot_hil.runtime.feedback import FrameRouter, Truth
 from acrobot_hil.runtime.layout import BusLayout
 from acrobot_hil.runtime.scheduling import sleep_until
@@ -40,9 +49,33 @@ from acrobot_hil.runtime.signals import StopRequest
 from acrobot_hil.runtime.stats import CycleStats
 from acrobot_hil.runtime.status import StatusLine, format_status
 from acrobot_hil.runtime.stop import CW_ENABLE, Phase, StopSequence
-from acrobot_hil.safety import Envelope, HeartbeatWatch, SafetyEvent, SafetyLog, TorqueGuard, TpdoWatch
+from acrobot_hil.safety import (
+    Envelope,
+    HeartbeatWatch,
+    SafetyEvent,
+    SafetyLog,
+    SdoGuard,
+    TorqueGuard,
+    TorqueTracking,
+    TpdoWatch,
+)
 
 LogFn = Callable[[str, float, dict[str, Any]], None]
+
+
+class LoopClock(Protocol):
+    """Where the loop takes its time from: the monotonic clock, or a test's clock that injects a stall."""
+
+    def now_ns(self) -> int: ...
+    def sleep_until(self, deadline_ns: int, spin_ns: int) -> None: ...
+
+
+class MonotonicClock:
+    def now_ns(self) -> int:
+        return time.monotonic_ns()
+
+    def sleep_until(self, deadline_ns: int, spin_ns: int) -> None:
+        sleep_until(deadline_ns, spin_ns)
 
 
 @dataclass
@@ -70,6 +103,45 @@ def joint_converter(cfg: AcrobotConfig) -> JointConverter:
     )
 
 
+def sdo_guard(layout: BusLayout) -> SdoGuard:
+    """The foreign-write guard: each node's SDO server and the objects the boot wrote on it (the
+    configuration pass and the CiA-402 walk's controlword)."""
+    guarded: dict[int, set[int]] = {n: set() for n in layout.nodes}
+    for w in configuration(layout):
+        guarded.setdefault(w.node_id, set()).add(w.index)
+    guarded.setdefault(layout.bus.drive_node_id, set()).add(Obj.CONTROLWORD)
+    return SdoGuard(
+        servers={cob_id(Function.SDO_RX, n): n for n in layout.nodes},
+        guarded={n: frozenset(ix) for n, ix in guarded.items()},
+        names=dict(layout.nodes),
+    )
+
+
+def run_topics(cfg: AcrobotConfig, controller: Controller, builtin: bool) -> tuple[str, ...]:
+    """What ``CyclicLoop`` (and the service around it) writes in a run that boots: declare exactly these.
+
+    /acrobot/disturbance is not among them: its schema is the Cartesian tip force (N) that ``sim`` applies,
+    and no stage of a run estimates that; the joint-torque disturbance estimates (N·m) of the Kalman stage
+    and of the MPC's observer are on /acrobot/estimate. /emulator/truth: the built-in emulator hands it
+    over in process; on a named bus only an emulator that sends truth frames (``emulator.truth_frames``,
+    which a real rig's config sets false) provides it."""
+    names = [
+        topics.STATE,
+        topics.COMMAND,
+        topics.COM,
+        topics.LOOP_TIMING,
+        topics.DRIVE_STATUS,
+        topics.SAFETY_EVENTS,
+    ]
+    if cfg.runtime.log_frames:
+        names.append(topics.CAN_FRAMES)
+    if builtin or cfg.emulator.truth_frames:
+        names.append(topics.EMULATOR_TRUTH)
+    if has_estimates(controller):
+        names.append(topics.ESTIMATE)
+    return topics.declared(names)
+
+
 def _state_name(s: State | None) -> str:
     return s.value if s is not None else "unknown"
 
@@ -87,11 +159,21 @@ class CyclicLoop:
         dry_run: bool = False,
         log: LogFn | None = None,
         status: StatusLine | None = None,
+        clock: LoopClock | None = None,
+        declared: tuple[str, ...] | None = None,
     ) -> None:
         self.cfg, self.layout, self.transport, self.controller = cfg, layout, transport, controller
+        self.clock = clock or MonotonicClock()
+        self._mono_ns = self.clock.now_ns
         self.rt = cfg.runtime
         self.lockstep, self.stop, self.dry_run = lockstep, stop, dry_run
         self._log = log
+        # The CoM is the host's view: the controller's model on the measured state (the law's own, if it has one).
+        self._com_model = AcrobotModel.from_params(cfg.controller_model)
+        self._kalman, self._observer = estimate_sources(controller)
+        self._law: Any = self._kalman.inner if self._kalman is not None else controller
+        # A truth frame from an emulator the log did not declare is not logged (it must not raise in the loop).
+        self._log_truth = declared is None or topics.EMULATOR_TRUTH in declared
         self.status = status
         bus = cfg.bus
         self.period = bus.cycle_period
@@ -104,10 +186,15 @@ class CyclicLoop:
         self.tpdo = TpdoWatch(tpdo_names, self.rt.tpdo_timeout_cycles)
         consumer = bus.heartbeat_consumer_ms / 1000.0
         self.heartbeat = HeartbeatWatch({n: consumer for n in layout.nodes}, layout.nodes)
-        self.router = FrameRouter(layout, self.tpdo, self.heartbeat, self.safety, on_truth=self._on_truth)
+        self.sdo_guard = sdo_guard(layout)
+        self.router = FrameRouter(
+            layout, self.tpdo, self.heartbeat, self.safety, on_truth=self._on_truth, sdo_guard=self.sdo_guard
+        )
         self.converter = joint_converter(cfg)
         self.rpdo = RpdoEncoder(layout.drive_rpdo1.cob_id, layout.drive_rpdo1.map, TorqueScale(bus.rated_torque))
         self.torque_scale = self.rpdo.scale
+        self.tracking, self._torque_sentinels = self._torque_tracking()
+        self._misses_tripped = False
         self.sync_counter = SyncCounter(bus.sync_counter_overflow)
         stop_cycles = StopSequence.cycles_for(self.rt.stop_timeout, self.period)
         self.sequence = StopSequence(self.rt.torque_off_cycles, stop_cycles)
@@ -115,7 +202,7 @@ class CyclicLoop:
         self.stats = CycleStats(capacity)
         self.hb_period = bus.heartbeat_producer_ms / 1000.0
         self._hb_msg = heartbeat_message(bus.controller_node_id, NmtState.OPERATIONAL)
-        self._frames: list[tuple[can.Message, str]] = []
+        self._frames: list[tuple[can.Message, str, float]] = []  # frame, direction, bus time (s)
         self._t_tpdos_in = -1  # monotonic ns when the last TPDO of this cycle came in; -1 = not all came
         self._t = 0.0
         self.state = JointState(math.nan, math.nan, math.nan, math.nan)
@@ -136,11 +223,15 @@ class CyclicLoop:
     # --- taps and logging --------------------------------------------------------------------------------
 
     def frame_tap(self, msg: can.Message, direction: str) -> None:
-        """Transport tap: keep a reference only; the loop turns it into a record after the RPDO."""
-        self._frames.append((msg, direction))
+        """Transport tap: keep a reference only; the loop turns it into a record after the RPDO.
+
+        One bus clock for both directions: a received frame has the bus's receive timestamp (UNIX time on
+        SocketCAN and the virtual bus); a sent one is stamped here, right after the send, on the same clock
+        (its own ``timestamp`` is 0, and a reused message object must not carry a later send's time)."""
+        self._frames.append((msg, direction, time.time() if direction == "tx" else msg.timestamp))
 
     def _on_truth(self, t: Truth) -> None:
-        if self._log is not None:
+        if self._log is not None and self._log_truth:
             self._log(
                 topics.EMULATOR_TRUTH,
                 self._t,
@@ -185,20 +276,17 @@ class CyclicLoop:
                 "emcy_code": fb.last_emcy,
             },
         )
-        virtual = getattr(self.controller, "last_virtual", None)
-        if virtual is not None:
-            log(
-                topics.COM,
-                t,
-                {
-                    "theta_s": virtual.theta_s,
-                    "r_s": virtual.r_s,
-                    "omega_s": virtual.omega_s,
-                    "r_dot": virtual.r_dot,
-                    "T_s": virtual.T_s,
-                    "R_s": virtual.R_s,
-                },
-            )
+        # Every law: the CoM of the measured state; T_s, R_s only where the law has virtual inputs (Kapitza).
+        c = com_state(self._com_model, s.theta_p, s.theta_a, s.omega_p, s.omega_a)
+        virtual = getattr(self._law, "last_virtual", None)
+        t_s, r_s = (virtual.T_s, virtual.R_s) if virtual is not None else (None, None)
+        log(
+            topics.COM,
+            t,
+            {"theta_s": c.theta_s, "r_s": c.r_s, "omega_s": c.omega_s, "r_dot": c.r_dot, "T_s": t_s, "R_s": r_s},
+        )
+        for msg in estimate_messages(self._kalman, self._observer):
+            log(topics.ESTIMATE, t, msg)
         self._log_frames(t, frames)
 
     def flush_frames(self, t: float) -> None:
@@ -206,10 +294,10 @@ class CyclicLoop:
         frames, self._frames = self._frames, []
         self._log_frames(t, frames)
 
-    def _log_frames(self, t: float, frames: list[tuple[can.Message, str]]) -> None:
+    def _log_frames(self, t: float, frames: list[tuple[can.Message, str, float]]) -> None:
         log = self._log
         if log is not None and self.rt.log_frames:
-            for msg, direction in frames:
+            for msg, direction, bus_time in frames:
                 log(
                     topics.CAN_FRAMES,
                     t,
@@ -219,7 +307,7 @@ class CyclicLoop:
                         "dlc": msg.dlc,
                         "data": bytes(msg.data).hex(),
                         "direction": direction,
-                        "bus_time": msg.timestamp,
+                        "bus_time": bus_time,
                     },
                 )
 
@@ -238,14 +326,14 @@ class CyclicLoop:
             gap_ns = round(self.rt.lockstep_tpdo_gap * 1e9)
             # Once the feedback is known to be gone, a stopping loop must not wait a second per cycle.
             first = gap_ns if self._comms_lost else round(self.rt.lockstep_tpdo_wait * 1e9)
-            deadline = time.monotonic_ns() + first
+            deadline = self._mono_ns() + first
         else:
             deadline = t_sync + round(self.rt.tpdo_wait * self.period_ns)
         now_s = self._now_s(t_sync)
         last_in = -1
         poll = self._poll_tpdos
         while not tpdo.all_fresh():
-            left = deadline - time.monotonic_ns()
+            left = deadline - self._mono_ns()
             if left <= 0:
                 break
             msg = transport.recv(0.0 if poll else left / 1e9)
@@ -253,7 +341,7 @@ class CyclicLoop:
                 if poll:
                     continue
                 break
-            t_in = time.monotonic_ns()
+            t_in = self._mono_ns()
             if router.handle(msg, self.cycle, now_s):
                 last_in = t_in
                 if gap_ns:
@@ -345,7 +433,8 @@ class CyclicLoop:
         spin_ns = round(self.rt.scheduling.spin * 1e9)
         self.controller.reset()
         self._run_start = 0
-        t0 = time.monotonic_ns() + period_ns
+        clock, mono_ns = self.clock, self._mono_ns
+        t0 = mono_ns() + period_ns
         self.heartbeat.start(self._now_s(t0))
         next_hb = 0.0
         k = 0  # slot index on the deadline grid (wall clock); can run ahead of self.cycle after overruns
@@ -353,25 +442,27 @@ class CyclicLoop:
         while seq.phase is not Phase.DONE:
             cycle = self.cycle
             if self.lockstep:
-                wake = deadline = time.monotonic_ns()
+                wake = deadline = mono_ns()
             else:
                 deadline = t0 + k * period_ns
-                sleep_until(deadline, spin_ns)
-                wake = time.monotonic_ns()
+                clock.sleep_until(deadline, spin_ns)
+                wake = mono_ns()
                 late_slots = (wake - deadline) // period_ns
                 if late_slots > 0:
-                    # Overran whole periods: resynchronise on the grid, each lost slot is a miss.
-                    for _ in range(late_slots):
-                        stats.record(period_ns, 0, True)
+                    # Overran whole periods: resynchronise on the grid. Each lost slot is a miss with
+                    # its own lateness (slot j's deadline was j periods after the first one's).
+                    stats.record_lost(wake - deadline, late_slots, period_ns)
                     k += late_slots
                     deadline += late_slots * period_ns
+                    # A stall counts as many misses as slots it lost: it may reach the limit by itself.
+                    self._check_misses(cycle)
             jitter_ns = wake - deadline
             now_s = self._now_s(wake)
             self._drain(now_s)
             sync = sync_message(self.sync_counter.next())
             # Timed from the call, not its return: the frame leaves inside the call, and the return
             # can come late (another thread may take the GIL meanwhile), which would flatter the latency.
-            t_sync = time.monotonic_ns()
+            t_sync = mono_ns()
             transport.send(sync)
             self._receive_tpdos(t_sync)
             fresh = self.tpdo.end_cycle(cycle, self.safety)
@@ -379,6 +470,17 @@ class CyclicLoop:
             self._comms_lost = self.tpdo.lost()
             self.heartbeat.check(now_s, cycle, self.safety)
             usable = self._update_state(fresh, cycle)
+            # Only a drive in Operation enabled is expected to deliver the command (else drive_fault trips).
+            if (
+                self.tracking is not None
+                and fresh
+                and seq.phase is Phase.RUN
+                and self.drive_state is State.OPERATION_ENABLED
+            ):
+                raw = self.router.fb.torque_actual
+                measured = self.torque_scale.to_newton_metre(raw)
+                saturated = raw in self._torque_sentinels
+                self.tracking.check(measured, k * self.period, cycle, self.safety, saturated=saturated)
 
             if seq.phase is Phase.RUN:
                 tau = self._run_phase(cycle, usable)
@@ -398,18 +500,16 @@ class CyclicLoop:
             self.tau = tau
             msg, _ = self.rpdo.message(cw, tau)
             transport.send(msg)
-            t_rpdo = time.monotonic_ns()
+            t_rpdo = mono_ns()
+            if self.tracking is not None:
+                self.tracking.commanded(tau)
 
             latency_ns = t_rpdo - t_sync
             miss = (not self.lockstep) and t_rpdo > deadline + period_ns
             host_ns = t_rpdo - self._t_tpdos_in if self._t_tpdos_in >= 0 else -1
             stats.record(jitter_ns, latency_ns, miss, host_ns)
-            if miss and stats.consecutive_misses == self.rt.max_consecutive_misses:
-                self.safety.add(
-                    SafetyEvent(
-                        "deadline_miss", f"{stats.consecutive_misses} consecutive deadline misses", cycle, trip=True
-                    )
-                )
+            if miss:
+                self._check_misses(cycle)
             peak = max(peak, abs(tau))
             if self.hb_period > 0 and now_s >= next_hb:
                 transport.send(self._hb_msg)
@@ -450,6 +550,36 @@ class CyclicLoop:
             phases=[(p.value, c) for p, c in seq.history],
             events=list(self.safety.events),
         )
+
+    def _check_misses(self, cycle: int) -> None:
+        """Trip once when the consecutive misses reach the limit; ``>=``, since one stall adds many."""
+        stats = self.stats
+        if self._misses_tripped or stats.consecutive_misses < self.rt.max_consecutive_misses:
+            return
+        self._misses_tripped = True
+        lost = f", {stats.lost} lost slots so far" if stats.lost else ""
+        reason = (
+            f"{stats.consecutive_misses} consecutive deadline misses (limit {self.rt.max_consecutive_misses}{lost})"
+        )
+        self.safety.add(SafetyEvent("deadline_miss", reason, cycle, trip=True))
+
+    def _torque_tracking(self) -> tuple[TorqueTracking | None, frozenset[int]]:
+        """The commanded-vs-measured torque monitor, or None where no TPDO maps 0x6077 (nothing to compare)."""
+        where = self.layout.locate(Obj.TORQUE_ACTUAL)
+        if where is None:
+            return None, frozenset()
+        pdo, pos = where
+        bits = pdo.map.entries[pos].bits
+        # A signed field pinned at either end of its range is a saturated (or failed) measurement.
+        sentinels = frozenset({-(1 << (bits - 1)), (1 << (bits - 1)) - 1})
+        lim, bus = self.cfg.limits, self.cfg.bus
+        monitor = TorqueTracking(
+            tolerance=lim.torque_tracking_tolerance,
+            hold_time=lim.torque_tracking_time,
+            lag_cycles=lim.torque_tracking_lag_cycles,
+            max_torque=bus.max_torque_permille * bus.rated_torque / 1000.0,
+        )
+        return monitor, sentinels
 
     def _stop_reason(self, cycle: int) -> str | None:
         trip = self.safety.trip

@@ -28,10 +28,11 @@ from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.config.mpc import resolve_solve
 from acrobot_hil.control import make_controller
 from acrobot_hil.control.mpc_stats import MpcStats
+from acrobot_hil.live import LiveAddress, LiveError
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 from acrobot_hil.runtime.boot import Booter, BootError
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
-from acrobot_hil.runtime.loop import CyclicLoop, LoopResult
+from acrobot_hil.runtime.loop import CyclicLoop, LoopClock, LoopResult, run_topics
 from acrobot_hil.runtime.scheduling import RealtimeSetup, promote_threads, setup_realtime
 from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
 from acrobot_hil.runtime.status import StatusLine, table
@@ -62,6 +63,10 @@ class RunOptions:
     stop: StopRequest = field(default_factory=StopRequest)
     # Tests hook the emulator (fault injection, the watchdog test) through this.
     emulator_factory: EmulatorFactory | None = None
+    # Tests inject time (a stall longer than any sleep they could afford) through this.
+    clock: LoopClock | None = None
+    # --live: serve the run's topics over the Foxglove WebSocket protocol (None: off, the default).
+    live: LiveAddress | None = None
 
     @property
     def builtin(self) -> bool:
@@ -79,6 +84,8 @@ class RunOutcome:
     boot_steps: list[str] = field(default_factory=list)
     recorder: Any = None  # the recorder's final RecorderStats (queued, written, dropped)
     controller_stats: Any = None  # the controller's own bookkeeping (MpcStats for mpc), None if it keeps none
+    live: Any = None  # the live view's final LiveStats, None without --live
+    live_url: str | None = None
 
 
 def default_log_path(now: _dt.datetime | None = None) -> Path:
@@ -156,7 +163,7 @@ class Service:
             f"acrobot-hil-{os.getpid()}-{uuid.uuid4().hex[:8]}" if opts.builtin else cfg.bus.channel
         )
         try:
-            controller = make_controller(cfg.controller.kind, self.controller_config())
+            controller = make_controller(cfg.controller.kind, self.controller_config(), period=cfg.bus.cycle_period)
         except ValueError as err:
             return RunOutcome(EXIT_USAGE, str(err), None)
         log_path = opts.out or default_log_path()
@@ -189,12 +196,25 @@ class Service:
                     "emulator": "built-in" if opts.builtin else "none",
                 },
             )
+            declare = run_topics(cfg, controller, opts.builtin)
+            live = None
+            if opts.live is not None:
+                # Before the log file exists: a bad address or a port in use leaves nothing behind.
+                from acrobot_hil.live import LiveServer
+
+                try:
+                    live = LiveServer(opts.live, topics.channel_table(declare), meta.start_ns)
+                except LiveError as err:
+                    return RunOutcome(EXIT_USAGE, str(err), None)
+                stack.callback(live.close)
+                self.echo(f"live: {live.url} (Foxglove WebSocket, {len(declare)} topics)")
             try:
-                recorder = Recorder.open(log_path, metadata=meta, config=cfg)
+                recorder = Recorder.open(log_path, metadata=meta, config=cfg, declare=declare)
             except RecorderError as err:
                 return RunOutcome(EXIT_USAGE, str(err), None)
             stack.callback(recorder.close)
             self._recorder = recorder
+            self._log = recorder.log if live is None else _tee(recorder.log, live.publish)
             status = StatusLine(cfg.runtime.status_rate_hz) if opts.show_status else None
             loop = CyclicLoop(
                 cfg,
@@ -204,26 +224,32 @@ class Service:
                 lockstep=self.lockstep,
                 stop=opts.stop,
                 dry_run=opts.dry_run,
-                log=recorder.log,
+                log=self._log,
                 status=status,
+                clock=opts.clock,
+                declared=declare,
             )
             if cfg.runtime.log_frames:
                 transport.add_tap(loop.frame_tap)
-            outcome = self._boot_and_loop(layout, transport, channel, loop, recorder)
+            outcome = self._boot_and_loop(layout, transport, channel, loop)
             outcome.log_path = log_path
             recorder_stats = recorder.close()
             outcome.recorder = recorder_stats
+            if live is not None:
+                outcome.live, outcome.live_url = live.close(), live.url
             outcome.controller_stats = getattr(controller, "stats", None)
             outcome.summary = self._summary(outcome, loop, interface, channel, recorder_stats)
         return outcome
 
     _recorder: Recorder | None = None
+    _log: Callable[[str, float, dict[str, Any]], None] | None = None
 
     def _truth(self, sample: Any) -> None:
-        """Emulator thread: log the plant's ground truth (the recorder's log is thread-safe, never blocks)."""
-        rec = self._recorder
-        if rec is not None:
-            rec.log(
+        """Emulator thread: log the plant's ground truth (the recorder's log and the live view's publish are
+        thread-safe and never block)."""
+        log = self._log
+        if log is not None:
+            log(
                 topics.EMULATOR_TRUTH,
                 sample.t,
                 {
@@ -235,15 +261,13 @@ class Service:
                 },
             )
 
-    def _boot_and_loop(
-        self, layout: BusLayout, transport: Transport, channel: str, loop: CyclicLoop, recorder: Recorder
-    ) -> RunOutcome:
+    def _boot_and_loop(self, layout: BusLayout, transport: Transport, channel: str, loop: CyclicLoop) -> RunOutcome:
         cfg, opts = self.cfg, self.opts
+        log = self._log
+        assert log is not None  # set with the recorder, before the loop exists
 
         def safety(kind: str, reason: str, cycle: int = 0) -> None:
-            recorder.log(
-                topics.SAFETY_EVENTS, loop.cycle * loop.period, {"kind": kind, "reason": reason, "cycle": cycle}
-            )
+            log(topics.SAFETY_EVENTS, loop.cycle * loop.period, {"kind": kind, "reason": reason, "cycle": cycle})
 
         booter = Booter(cfg, layout, transport, channel, log=lambda line: self.echo(f"boot: {line}"))
         with stop_on_signals(opts.stop):
@@ -329,7 +353,7 @@ class Service:
                 ("wake-up jitter", us(s.jitter) if not self.lockstep else "n/a (lockstep)"),
                 ("SYNC→RPDO", us(s.latency)),
                 ("last TPDO→RPDO", us(s.host) if s.host is not None else "n/a"),
-                ("deadline misses", str(s.misses)),
+                ("deadline misses", f"{s.misses}" + (f" ({s.lost} lost slots)" if s.lost else "")),
                 ("TPDOs missing", ", ".join(f"{k} {v}" for k, v in r.missing_tpdos.items())),
                 ("TPDOs late", ", ".join(f"{k} {v}" for k, v in r.late_tpdos.items())),
                 ("bad frames", str(r.bad_frames)),
@@ -344,9 +368,30 @@ class Service:
             if rt.unavailable:
                 rows.append(("not permitted", "; ".join(rt.unavailable)))
         rows.append(("recorder", f"queued {rec.queued}, written {rec.written}, dropped {rec.dropped}"))
+        if outcome.live is not None:
+            lv = outcome.live
+            rows.append(
+                (
+                    "live view",
+                    f"{outcome.live_url}: queued {lv.queued}, sent {lv.published}, "
+                    f"no subscriber {lv.unsubscribed}, dropped {lv.dropped}",
+                )
+            )
         if outcome.log_path is not None:
             rows.append(("log", str(outcome.log_path)))
         return rows
+
+
+def _tee(
+    first: Callable[[str, float, dict[str, Any]], None], second: Callable[[str, float, dict[str, Any]], None]
+) -> Callable[[str, float, dict[str, Any]], None]:
+    """One record sink feeding two (the log first: the record is the log's before it is the view's)."""
+
+    def log(topic: str, t: float, msg: dict[str, Any]) -> None:
+        first(topic, t, msg)
+        second(topic, t, msg)
+
+    return log
 
 
 def _solver_rows(stats: Any) -> list[tuple[str, str]]:

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from acrobot_hil.config.models import Limits
 from acrobot_hil.dynamics.com import com_state
 from acrobot_hil.dynamics.model import AcrobotModel
 from acrobot_hil.dynamics.state import JointState
 from acrobot_hil.safety.events import SafetyEvent, SafetyLog
+
+_TWO_PI = 2.0 * math.pi
 
 
 @dataclass(slots=True)
@@ -38,6 +41,15 @@ class TorqueGuard:
         return math.copysign(self.limit, tau)
 
 
+def from_equilibrium(angle: Any, posture: str) -> Any:
+    """An absolute angle (θ_p or θ_s, from the upward vertical) as a deviation from the posture's equilibrium.
+
+    Hanging, the equilibrium is π: a sysid run swings about it, and its envelope must be measured there (the
+    shortest way round, so a swing through ±π is small). θ_a is relative and zero in both postures. Plain
+    arithmetic (floor modulo), so it serves a float in the loop and a numpy column in the audit alike."""
+    return angle if posture == "upright" else angle % _TWO_PI - math.pi
+
+
 @dataclass(frozen=True, slots=True)
 class Envelope:
     """Joint velocity, joint angle and CoM angle limits; leaving any of them trips a quick stop."""
@@ -57,8 +69,11 @@ class Envelope:
             reason = f"joint velocity ({s.omega_p:.2f}, {s.omega_a:.2f}) rad/s beyond ±{v:.2f} rad/s"
             log.add(SafetyEvent("velocity_limit", reason, cycle, trip=trip))
             return False
-        if abs(s.theta_p) > lim.theta_p_max:
-            reason = f"|θ_p| = {math.degrees(abs(s.theta_p)):.1f}° beyond {math.degrees(lim.theta_p_max):.1f}°"
+        theta_p = from_equilibrium(s.theta_p, lim.posture)
+        if abs(theta_p) > lim.theta_p_max:
+            reason = f"|θ_p| = {math.degrees(abs(theta_p)):.1f}° beyond {math.degrees(lim.theta_p_max):.1f}°"
+            if lim.posture != "upright":
+                reason += f" from {lim.posture}"
             log.add(SafetyEvent("angle_limit", reason, cycle, trip=trip))
             return False
         if abs(s.theta_a) > lim.theta_a_max:
@@ -66,6 +81,7 @@ class Envelope:
             log.add(SafetyEvent("angle_limit", reason, cycle, trip=trip))
             return False
         theta_s = com_state(self.model, s.theta_p, s.theta_a, s.omega_p, s.omega_a).theta_s
+        theta_s = from_equilibrium(theta_s, lim.posture)
         if abs(theta_s) > lim.com_angle_max:
             reason = f"|θ_s| = {math.degrees(abs(theta_s)):.1f}° beyond {math.degrees(lim.com_angle_max):.1f}°"
             log.add(SafetyEvent("com_limit", reason, cycle, trip=trip))

@@ -5,12 +5,24 @@ from __future__ import annotations
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller
 from acrobot_hil.dynamics import AcrobotModel, com_state
+from acrobot_hil.estimation.report import estimate_messages, estimate_sources, has_estimates
 from acrobot_hil.recorder import Recorder, topics
 from acrobot_hil.sim.offline import Sample
 
 
 class SimRecorderTap:
-    """Logs every ``decimation``-th control tick: state, command, CoM, disturbance."""
+    """Logs every ``decimation``-th control tick: state, command, CoM, disturbance.
+
+    ``TOPICS`` is what it writes: open the recorder with ``declare=SimRecorderTap.TOPICS`` so the log
+    declares no channel that gets no message (there is no bus, drive or emulator in a simulation).
+    """
+
+    TOPICS = (topics.STATE, topics.COMMAND, topics.COM, topics.DISTURBANCE)
+
+    @classmethod
+    def topics_for(cls, controller: Controller) -> tuple[str, ...]:
+        """``TOPICS``, plus /acrobot/estimate when the controller has an estimator stage or an observer."""
+        return (*cls.TOPICS, topics.ESTIMATE) if has_estimates(controller) else cls.TOPICS
 
     def __init__(self, recorder: Recorder, cfg: AcrobotConfig) -> None:
         self._rec = recorder
@@ -30,7 +42,7 @@ class SimRecorderTap:
         )
         rec.log(topics.COMMAND, t, {"tau_a": sample.tau_a, "tau_raw": sample.tau_raw})
         c = com_state(self._model, *sample.true)
-        # Only the Kapitza laws have virtual SIP inputs (eqs 27–28); others log null.
+        # Only the Kapitza laws have virtual SIP inputs (eqs 27–28); for the others the keys are omitted.
         virtual = getattr(controller, "last_virtual", None)
         t_s, r_s = (virtual.T_s, virtual.R_s) if virtual is not None else (None, None)
         rec.log(
@@ -39,3 +51,5 @@ class SimRecorderTap:
             {"theta_s": c.theta_s, "r_s": c.r_s, "omega_s": c.omega_s, "r_dot": c.r_dot, "T_s": t_s, "R_s": r_s},
         )
         rec.log(topics.DISTURBANCE, t, {"fx": sample.fx, "fy": sample.fy})
+        for msg in estimate_messages(*estimate_sources(controller)):
+            rec.log(topics.ESTIMATE, t, msg)

@@ -15,14 +15,16 @@ from acrobot_hil.sim.record import SimRecorderTap
 def run_logged_sim(cfg: AcrobotConfig, controller: Controller, path: Path) -> tuple[SimResult, RecorderStats]:
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = RunMetadata.collect(command="sim", interface=None, channel=None, rate_hz=cfg.sim.control_rate)
-    with Recorder.open(path, metadata=meta, config=cfg) as rec:
+    with Recorder.open(path, metadata=meta, config=cfg, declare=SimRecorderTap.topics_for(controller)) as rec:
         result = simulate(cfg, controller, sink=SimRecorderTap(rec, cfg))
     return result, rec.stats
 
 
 def summary_lines(cfg: AcrobotConfig, r: SimResult) -> list[str]:
     f = r.final
-    if r.converged:
+    if cfg.controller.kind == "sysid":  # an identification experiment swings about hanging on purpose
+        verdict = "n/a (identification experiment; `acrobot-hil identify` the log)"
+    elif r.converged:
         verdict = f"converged to upright, settling time {r.settling_time:.2f} s"
     elif r.diverged:
         verdict = "DIVERGED (state left the simulation envelope)"

@@ -3,7 +3,9 @@
 #   guest.sh RESULTS_DIR
 # RESULTS_DIR is the host directory shared read-write over 9p; it holds guest.env
 # (written by run-tests.sh) and receives: booted, pytest.log, junit.xml, rc,
-# or infra_error (one line: why the environment could not be set up).
+# or infra_error (one line: why the VM could not be set up: the machine, not the code),
+# or guest_error (one line: the VM is set up but the environment under test is broken,
+# e.g. the venv cannot `import can`; always a failure of the stage).
 RES="$1"
 # shellcheck disable=SC1091
 . "$RES/guest.env" # ROOT PY_BASE PY_VER PYTEST_ARGS GUEST_CMD
@@ -12,6 +14,12 @@ echo booted >"$RES/booted"
 infra() {
   echo "$*" >"$RES/infra_error"
   echo "guest: infra error: $*"
+  exit 0
+}
+
+defect() {
+  echo "$*" >"$RES/guest_error"
+  echo "guest: error: $*"
   exit 0
 }
 
@@ -47,7 +55,9 @@ mount --bind "$S/env/venv" "$ROOT/.venv" || infra "cannot bind the venv over $RO
 cd "$ROOT" || infra "cannot cd $ROOT"
 ip link set lo up 2>/dev/null
 t0=$(cut -d' ' -f1 /proc/uptime)
-"$ROOT/.venv/bin/python" -c 'import can' || infra "python cannot import can in the VM"
+if ! "$ROOT/.venv/bin/python" -c 'import can' 2>"$RES/import.err"; then
+  defect "python cannot import can in the VM: $(tail -n 1 "$RES/import.err")"
+fi
 t1=$(cut -d' ' -f1 /proc/uptime)
 echo "import_can_s=$(awk "BEGIN{print $t1-$t0}")" >"$RES/timings"
 echo "guest: import can took $(awk "BEGIN{print $t1-$t0}") s"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Prepare everything the vcan CI VM needs, caching it under .vm/ (git-ignored).
+# Prepare everything the vcan CI VM needs, caching it under .vm/ (git-ignored; VCAN_VM_DIR overrides).
 # Idempotent: a second run only re-checks and reuses the caches.
 #
 #   scripts/vcan/prepare.sh            # from the repo root (or anywhere)
@@ -25,7 +25,7 @@
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
-VM="$ROOT/.vm"
+VM="${VCAN_VM_DIR:-$ROOT/.vm}" # run-tests.sh passes its VCAN_VM_DIR
 VENV="$ROOT/.venv"
 VIRTME_NG_SPEC="virtme-ng==1.42"
 mkdir -p "$VM"

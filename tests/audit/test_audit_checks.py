@@ -21,9 +21,36 @@ N = 400
 Hook = Callable[[int, dict[str, dict[str, Any]], list[tuple[str, dict[str, Any]]]], None]
 
 
-def _run_log(path: Path, hook: Hook | None = None, run_topics: bool = True, cfg: AcrobotConfig = CFG) -> Path:
-    """A short, clean 1 kHz run; ``hook(cycle, msgs, extra)`` may alter this cycle's messages or add some."""
-    with Recorder.open(path, RunMetadata.collect(command="run", interface="virtual", channel="x"), cfg) as rec:
+STOP_AT = N - 8  # the run's own end: torque_off, zero torque, then the drive disabled (as runtime/loop.py does)
+
+
+def _stop_sequence(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[str, dict[str, Any]]]) -> None:
+    if i == STOP_AT:
+        extra.append((topics.SAFETY_EVENTS, {"kind": "torque_off", "reason": "stopping (end)", "cycle": i}))
+    if i >= STOP_AT:
+        msgs[topics.COMMAND]["tau_a"] = 0.0
+        if topics.DRIVE_STATUS in msgs:
+            msgs[topics.DRIVE_STATUS]["torque_actual"] = 0.0
+    if i >= N - 3 and topics.DRIVE_STATUS in msgs:
+        msgs[topics.DRIVE_STATUS].update(statusword=0x0240, state="SWITCH_ON_DISABLED")
+
+
+def _run_log(
+    path: Path,
+    hook: Hook | None = None,
+    run_topics: bool = True,
+    cfg: AcrobotConfig = CFG,
+    pacing: str | None = "wall",
+    stop: bool = True,
+    **options: Any,
+) -> Path:
+    """A short, clean 1 kHz run; ``hook(cycle, msgs, extra)`` may alter this cycle's messages or add some.
+
+    Run logs (``run_topics``) end with the stop sequence unless ``stop`` is False; the hook runs after it.
+    """
+    extra_meta = {} if pacing is None else {"pacing": pacing}
+    meta = RunMetadata.collect(command="run", interface="virtual", channel="x", extra=extra_meta)
+    with Recorder.open(path, meta, cfg, **options) as rec:
         for i in range(N):
             t = i * 1e-3
             th = 0.01 * math.sin(t)
@@ -55,6 +82,8 @@ def _run_log(path: Path, hook: Hook | None = None, run_topics: bool = True, cfg:
                     "bus_time": t,
                 }
             extra: list[tuple[str, dict[str, Any]]] = []
+            if run_topics and stop:
+                _stop_sequence(i, msgs, extra)
             if hook is not None:
                 hook(i, msgs, extra)
             for topic, msg in list(msgs.items()) + extra:
@@ -147,6 +176,21 @@ def _late_torque_off(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[
         msgs[topics.COMMAND]["tau_a"] = 0.0
 
 
+def _measured_spike(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[str, dict[str, Any]]]) -> None:
+    if i == 140:  # the drive overshoots the command: only the measured torque breaks the limit
+        msgs[topics.DRIVE_STATUS]["torque_actual"] = -(CFG.limits.torque + 0.5)
+
+
+def _torque_after_stop(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[str, dict[str, Any]]]) -> None:
+    if i == N - 5:  # after the torque_off of the stop sequence (later than the 2-cycle trip window)
+        msgs[topics.COMMAND]["tau_a"] = 0.5
+
+
+def _drive_left_enabled(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[str, dict[str, Any]]]) -> None:
+    if i == N - 1:  # torque commanded off, yet the drive still reports enabled and producing torque
+        msgs[topics.DRIVE_STATUS].update(statusword=0x0237, state="OPERATION_ENABLED", torque_actual=1.6)
+
+
 @pytest.mark.parametrize(
     ("hook", "check"),
     [
@@ -160,6 +204,9 @@ def _late_torque_off(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[
         (_fault, "drive faults"),
         (_emcy, "EMCY frames"),
         (_late_torque_off, "torque off after safety events"),
+        (_measured_spike, "measured torque |torque_actual|"),
+        (_torque_after_stop, "proven end (stop with torque off)"),
+        (_drive_left_enabled, "proven end (stop with torque off)"),
     ],
 )
 def test_each_violation_fails_its_check_and_exits_1(tmp_path: Path, hook: Hook, check: str) -> None:
@@ -218,3 +265,88 @@ def test_missing_topic_and_bad_limits_file_exit_2(tmp_path: Path) -> None:
     bad.write_text("limits: {torque: -1}\n")
     code, out, _ = _audit(str(path), "--limits", str(bad))
     assert code == 2 and out.startswith("error: ") and "limits.torque" in out
+
+
+PROVEN_END = "proven end (stop with torque off)"
+
+
+def test_run_without_a_visible_stop_fails_the_proven_end(tmp_path: Path) -> None:
+    """A run log that just stops (last tau 2 N·m, drive enabled, no torque_off) is not a pass."""
+    code, _, data = _audit(str(_run_log(tmp_path / "nostop.mcap", stop=False)))
+    assert code == 1
+    assert data is not None
+    assert [c["name"] for c in data["checks"] if c["status"] == "fail"] == [PROVEN_END]
+    check = next(c for c in data["checks"] if c["name"] == PROVEN_END)
+    assert "no torque_off event" in check["detail"] and "drive still enabled" in check["detail"]
+
+
+def test_recovered_log_of_a_killed_run_fails_the_proven_end(tmp_path: Path) -> None:
+    """The log of a run killed mid-way (cut where the recorder's closing records would begin), recovered."""
+    import struct
+
+    # Killed: the loop never reached its stop; small chunks so that the file holds several.
+    src = _run_log(tmp_path / "full.mcap", stop=False, chunk_size=4096)
+    data = src.read_bytes()
+    # Frame the file and cut it at a chunk in its middle: what the disk holds after a SIGKILL.
+    pos, chunks = 8, []
+    while pos + 9 <= len(data):
+        op, ln = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            chunks.append(pos)
+        pos += 9 + ln
+    assert len(chunks) >= 4
+    cut = chunks[len(chunks) // 2]
+    assert b"written" not in data[:cut]  # the recorder's closing metadata is not there
+    killed = tmp_path / "killed.mcap"
+    killed.write_bytes(data[:cut])
+    fixed = tmp_path / "fixed.mcap"
+    res = CliRunner().invoke(app, ["log", "recover", str(killed), str(fixed)])
+    assert res.exit_code == 0, res.output
+    code, out, report = _audit(str(fixed))
+    assert report is not None, out
+    assert code == 1
+    assert [c["name"] for c in report["checks"] if c["status"] == "fail"] == [PROVEN_END]
+    check = next(c for c in report["checks"] if c["name"] == PROVEN_END)
+    assert "no torque_off event" in check["detail"] and "last tau_a = 2" in check["detail"]
+
+
+def test_lockstep_deadline_check_is_not_applicable(tmp_path: Path) -> None:
+    """Lockstep never counts a miss: "0 of N" there would be a check that cannot fail."""
+    code, _, data = _audit(str(_run_log(tmp_path / "lockstep.mcap", _misses, pacing="lockstep")))
+    assert code == 0
+    check = next(c for c in (data or {})["checks"] if c["name"] == "deadline misses")
+    assert check["status"] == "n/a" and "lockstep" in check["detail"]
+    code, _, data = _audit(str(_run_log(tmp_path / "unknown.mcap", _misses, pacing=None)))
+    assert _status(data, "deadline misses") == "n/a"
+
+
+def test_dropped_records_fail_the_completeness_check(tmp_path: Path) -> None:
+    """A burst on a topic the audit does not judge overflows a small queue: the drops alone fail the audit."""
+    truth = {"theta_p": 0.0, "theta_a": 0.0, "omega_p": 0.0, "omega_a": 0.0, "tau_applied": 0.0}
+
+    def burst(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[str, dict[str, Any]]]) -> None:
+        if i == N - 1:  # 20000 records in one go against a 4096-record queue
+            extra.extend((topics.EMULATOR_TRUTH, dict(truth)) for _ in range(20000))
+
+    code, _, data = _audit(str(_run_log(tmp_path / "drops.mcap", burst, queue_size=4096)))
+    assert data is not None
+    check = next(c for c in data["checks"] if c["name"] == "log complete (no dropped records)")
+    assert check["status"] == "fail" and int(check["value"]) > 0
+    assert [c["name"] for c in data["checks"] if c["status"] == "fail"] == ["log complete (no dropped records)"]
+    assert code == 1
+
+
+def test_trip_kinds_come_from_the_runtime_list(tmp_path: Path) -> None:
+    """A kind the runtime lists as tripping (acrobot_hil.safety.events), logged without its trip flag,
+    is judged as a trip: the audit keeps no copy of the list that could miss it."""
+    from acrobot_hil.safety.events import EVENT_KINDS, EVENT_ROLES
+
+    kind = next(k for k in reversed(EVENT_KINDS) if EVENT_ROLES[k] == "trip")
+
+    def hook(i: int, msgs: dict[str, dict[str, Any]], extra: list[tuple[str, dict[str, Any]]]) -> None:
+        if i == 200:  # no "trip" key: an older writer; the torque stays on afterwards
+            extra.append((topics.SAFETY_EVENTS, {"kind": kind, "reason": "test", "cycle": i}))
+
+    code, _, data = _audit(str(_run_log(tmp_path / "kind.mcap", hook)))
+    assert _status(data, "torque off after safety events") == "fail"
+    assert code == 1

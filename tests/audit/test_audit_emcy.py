@@ -130,12 +130,12 @@ def test_cli_summary_line_follows_the_emcy_verdict(tmp_path: Path) -> None:
     assert res.exit_code == 0
     lines = res.stdout.splitlines()
     assert any(line.startswith(NAME) and " PASS " in line and "1 error reset (informational)" in line for line in lines)
-    assert lines[-1] == "audit PASS (12 checks pass, 0 fail, 0 not applicable)"
+    assert lines[-1] == "audit PASS (13 checks pass, 0 fail, 0 not applicable)"
     res = CliRunner().invoke(app, ["audit", str(fault)])
     assert res.exit_code == 1
     lines = res.stdout.splitlines()
     assert any(line.startswith(NAME) and " FAIL " in line and "(0x2310)" in line for line in lines)
-    assert lines[-1] == "audit FAIL (11 checks pass, 1 fail, 0 not applicable)"
+    assert lines[-1] == "audit FAIL (12 checks pass, 1 fail, 0 not applicable)"
 
 
 def test_run_after_a_drive_fault_audits_clean(tmp_path: Path) -> None:

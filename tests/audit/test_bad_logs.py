@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import math
 import random
+import struct
 from pathlib import Path
 
 import pytest
@@ -16,8 +18,10 @@ from acrobot_hil.recorder import Recorder, RunMetadata, topics
 CFG = AcrobotConfig()
 
 
-def _valid_log(path: Path, cycles: int = 600) -> Path:
-    with Recorder.open(path, RunMetadata.collect(command="run"), CFG, flush_interval=0.02) as rec:
+def _valid_log(path: Path, cycles: int = 600, chunk_size: int = 1 << 20) -> Path:
+    with Recorder.open(
+        path, RunMetadata.collect(command="run"), CFG, flush_interval=0.02, chunk_size=chunk_size
+    ) as rec:
         for i in range(cycles):
             t = i * 1e-3
             rec.log(
@@ -105,16 +109,29 @@ def test_renamed_topic_is_named_in_the_error(tmp_path: Path) -> None:
 
 
 def test_recover_makes_a_truncated_log_auditable(tmp_path: Path) -> None:
-    src = _valid_log(tmp_path / "good.mcap")
+    src = _valid_log(tmp_path / "good.mcap", chunk_size=4096)
+    data = src.read_bytes()
+    # Cut inside a chunk in the file's middle, before the recorder's closing records: a killed run.
+    chunks, pos = [], 8
+    while pos + 9 <= len(data):
+        op, ln = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            chunks.append(pos)
+        pos += 9 + ln
+    at = chunks[len(chunks) // 2] + 100
+    assert b"written" not in data[:at]  # the "recorder" metadata record is written at close
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(src.read_bytes()[: src.stat().st_size * 2 // 3])
+    cut.write_bytes(data[:at])
     fixed = tmp_path / "fixed.mcap"
     code, out = _invoke("log", "recover", str(cut), str(fixed))
     assert code == 0 and "messages recovered" in out and "stopped at byte" in out
     code, out = _invoke("log", "info", str(fixed))
-    assert code == 0 and "complete" in out.splitlines()[0]
-    code, out = _invoke("audit", str(fixed))
-    assert code == 0, out
+    assert code == 0 and out.splitlines()[0].endswith(", complete")
+    # The readable part is audited, but a run cut short has no visible stop: that alone fails it.
+    res = CliRunner().invoke(app, ["audit", "--json", str(fixed)])
+    assert res.exit_code == 1, res.output
+    failed = [c["name"] for c in json.loads(res.stdout)["checks"] if c["status"] == "fail"]
+    assert failed == ["proven end (stop with torque off)"]
 
 
 @pytest.mark.slow
@@ -141,3 +158,35 @@ def test_fuzzed_logs_never_crash_or_hang(tmp_path: Path) -> None:
         outcomes[code] += 1
     assert outcomes[2] > 40  # most damage is detected
     assert outcomes[0] + outcomes[1] > 10  # flips in padding/summary still leave a readable log
+
+
+def test_undecodable_content_exits_2_not_1(tmp_path: Path) -> None:
+    """A message body that breaks the JSON decoder (nesting past the recursion limit) is unreadable input:
+    exit 2 with one line, never the catch-all's exit 1 that reads like a violation."""
+    import json
+
+    from mcap.writer import Writer
+
+    from acrobot_hil.config import dump_config
+
+    path = tmp_path / "nested.mcap"
+    meta = RunMetadata.collect(command="run")
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        w.add_metadata("run", meta.to_mcap())
+        w.add_metadata("config", {"format": "yaml", "yaml": dump_config(CFG)})
+        ids = {
+            t: w.register_channel(t, "json", w.register_schema(t, "jsonschema", b"{}"))
+            for t in (topics.STATE, topics.COMMAND)
+        }
+        deep = b'{"theta_p":' + b"[" * 200_000 + b"]" * 200_000 + b"}"
+        for i in range(10):
+            t = meta.start_ns + i * 1_000_000
+            state = {"theta_p": 0.0, "theta_a": 0.0, "omega_p": 0.0, "omega_a": 0.0}
+            w.add_message(ids[topics.STATE], t, deep if i == 5 else json.dumps(state).encode(), t)
+            w.add_message(ids[topics.COMMAND], t, b'{"tau_a":0.0,"tau_raw":0.0}', t)
+        w.finish()
+    for command in (["audit"], ["analyze", "--no-plots", "--out", str(tmp_path / "an")]):
+        code, out = _invoke(*command, str(path))
+        _assert_clean_failure(code, out)

@@ -32,6 +32,8 @@ COMMANDS = (
     ["log"],
     ["log", "info"],
     ["log", "recover"],
+    ["log", "export"],
+    ["log", "import"],
     ["config"],
     ["config", "show"],
     ["config", "validate"],

@@ -91,3 +91,14 @@ def test_cli_validate_prints_resolved_config_and_rejects_bad_file(tmp_path: Path
 def test_every_shipped_config_validates(path: Path) -> None:
     cfg = load_config(path)
     assert parse_config(__import__("yaml").safe_load(dump_config(cfg))) == cfg
+
+
+def test_evidence_config_is_the_paper_config_under_150_nm() -> None:
+    # bench/evidence/EVIDENCE.md's runs: configs/paper.yaml with limits.torque 150, nothing else changed,
+    # so the MPC plans (and LQR-I stops integrating) at 150 N·m as when those runs were made.
+    paper = load_config(REPO / "configs" / "paper.yaml").model_dump()
+    evidence = load_config(REPO / "configs" / "evidence-150.yaml")
+    assert evidence.limits.torque == 150.0
+    assert evidence.controller.mpc.torque_limit is None and evidence.controller.lqr_integral.torque_limit is None
+    paper["limits"]["torque"] = 150.0
+    assert evidence.model_dump() == paper

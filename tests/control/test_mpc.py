@@ -51,8 +51,11 @@ def test_fig4_push_mpc_recovers_where_the_linear_laws_do_not() -> None:
     a = res.arrays()
     assert res.converged and not res.diverged
     assert res.settling_time is not None and res.settling_time < 8.0  # measured 5.15 s
-    assert res.peak_torque <= LIMIT + 1e-9
-    assert float(np.abs(a["tau_a"]).max()) > 0.9 * LIMIT  # it needed (nearly) all of the bound
+    # The plan's own bound, on what the controller returned (tau_raw), before the simulator's clamp
+    # to limits.torque: a clamped value would pass this whatever the optimiser did.
+    raw = np.abs([s.tau_raw for s in res.samples])
+    assert float(raw.max()) <= LIMIT + 1e-9
+    assert float(raw.max()) > 0.9 * LIMIT  # it needed (nearly) all of the bound (measured: all of it)
     # The recovery swings the elbow far outside the upright linearisation: why a linear law cannot do it.
     assert float(np.abs(a["theta_a"]).max()) > 1.0  # measured 2.08 rad
     assert ctl.stats.solves == round(cfg.sim.duration / cfg.controller.mpc.step)
@@ -75,6 +78,77 @@ def test_deterministic_inline_and_reset_between_runs() -> None:
             np.testing.assert_array_equal(other.arrays()[key], col, err_msg=key)
     assert (ctl.stats.solves, ctl.stats.failed) == stats == (30, 0)
     assert ctl.last_disturbance[0] < -1.0  # the observer saw the push (≈ −6.2 N·m on θ_p) in both runs
+
+
+def _bounded(limit: float, **mpc: object) -> AcrobotConfig:
+    data = PAPER.model_dump()
+    data["limits"]["torque"] = limit
+    data["controller"]["kind"] = "mpc"
+    data["controller"]["mpc"].update({"solve": "inline", **mpc})
+    return AcrobotConfig.model_validate(data)
+
+
+def _raw_torques(ctl: MpcController, x0: JointState, seconds: float) -> np.ndarray:
+    """What the controller itself returns at 1 kHz around the plant, with no clamp anywhere."""
+    model = AcrobotModel.from_params(PAPER.plant)
+    x, out = x0, []
+    for k in range(round(seconds / 1e-3)):
+        tau = ctl.torque(x, k * 1e-3)
+        out.append(tau)
+        x = rk4_step(model, rk4_step(model, x, tau, 5e-4), tau, 5e-4)
+    return np.abs(out)
+
+
+@pytest.mark.parametrize(
+    ("limit", "configured", "bound"),
+    [(80.0, None, 80.0), (80.0, 50.0, 50.0), (80.0, 200.0, 80.0)],
+    ids=["default-is-limits", "configured-lower", "never-above-limits"],
+)
+def test_the_plan_is_bounded_by_limits_torque_unless_configured_lower(
+    limit: float, configured: float | None, bound: float
+) -> None:
+    cfg = _bounded(limit, torque_limit=configured)
+    ctl = _mpc(cfg)
+    assert ctl.torque_limit == ctl.problem.torque_limit == bound
+    # 0.3 rad of lean at rest needs more than 80 N·m to bring back: the plan saturates.
+    raw = _raw_torques(ctl, JointState(0.3, 0.0, 0.0, 0.0), 0.5)  # saturates from 0.2 s on (measured)
+    assert float(raw.max()) <= bound + 1e-9
+    assert float(raw.max()) >= 0.999 * bound
+
+
+def test_a_bound_below_limits_is_announced() -> None:
+    from acrobot_hil.control.torque_bound import sweep_bound_note, torque_bound_note
+
+    assert torque_bound_note(_bounded(500.0)) is None  # the default: the plan bound is limits.torque
+    assert torque_bound_note(_bounded(100.0, torque_limit=300.0)) is None  # capped at limits.torque
+    assert torque_bound_note(_bounded(500.0, torque_limit=150.0)) == (
+        "note: mpc plans with |τ_a| <= 150 N·m (controller.mpc.torque_limit), below limits.torque = 500 N·m"
+    )
+    # `roa`/`robust --torque-limit 150` on a 500 N·m config: the MPC would plan past the sweep's clamp.
+    assert sweep_bound_note(_bounded(500.0), "mpc", 150.0) == (
+        "note: mpc designs with |τ_a| <= 500 N·m (controller.mpc.torque_limit / limits.torque), "
+        "the sweep clamps at 150 N·m"
+    )
+    assert sweep_bound_note(_bounded(150.0), "mpc", 150.0) is None  # configs/evidence-150.yaml
+    assert sweep_bound_note(_bounded(500.0), "lqr", 150.0) is None  # no bound of its own
+
+
+def test_sim_says_so_where_the_run_starts(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "mpc150.yaml"
+    cfg.write_text("controller:\n  kind: mpc\n  mpc: {torque_limit: 150.0}\nsim: {duration: 0.05}\n")
+    res = subprocess.run(
+        [sys.executable, "-m", "acrobot_hil.cli", "sim", "--config", str(cfg), "--out", str(tmp_path / "x.mcap")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=REPO,
+    )
+    assert res.returncode == 0, res.stderr
+    note = "note: mpc plans with |τ_a| <= 150 N·m (controller.mpc.torque_limit), below limits.torque = 500 N·m"
+    assert note in res.stderr.splitlines(), res.stderr
 
 
 # -- batch and scalar interfaces ------------------------------------------------------------------
@@ -138,13 +212,15 @@ def test_background_solves_are_adopted_and_balance_a_perturbation_on_a_real_cloc
     assert ctl.stats.solves >= 10  # of 40 re-plan instants: a shared machine may skip some, never most
     assert ctl.stats.solves + ctl.stats.skipped <= 40 and ctl.stats.failed == 0
     # Balanced as the inline controller balances: the same swing (the plan answers 0.02 rad of lean with
-    # a 0.79 rad elbow swing, measured), the same place after 2 s. Its plans start a few cycles late
-    # here, so not bit for bit.
+    # a 0.79 rad elbow swing, measured), back near upright after 2 s. Its plans start a few cycles late
+    # here, and later still on a loaded host, so not bit for bit and not at the same place: inline ends
+    # at |θ| 0.019 rad, |ω| 0.053 rad/s; background runs on a 2-core host at load 8-10 ended at up to
+    # 0.052 rad and 0.19 rad/s. The bounds below leave room for that; a fallen Acrobot is radians away.
     swing = np.abs(np.array(run)).max(axis=0)
     ref_swing = np.abs(np.array(ref)).max(axis=0)
     assert np.all(swing[:2] <= 1.25 * ref_swing[:2]), (swing, ref_swing)
-    np.testing.assert_allclose(run[-1], ref[-1], rtol=0, atol=0.02)
-    assert max(abs(run[-1].theta_p), abs(run[-1].theta_a)) < 0.05  # back near upright (measured 0.019)
+    assert max(abs(run[-1].theta_p), abs(run[-1].theta_a)) < 0.15, run[-1]  # back near upright
+    assert max(abs(run[-1].omega_p), abs(run[-1].omega_a)) < 0.6, run[-1]  # and settling
     ctl.close()
     assert not (_mpc_threads() - before)  # close() joined the worker
     # Still usable after close(), now solving inline: the solve happens inside the call.
@@ -197,7 +273,9 @@ def test_equilibrium_lean_is_clamped_to_max_lean(problem: MpcProblem) -> None:
 @pytest.mark.parametrize(
     ("body", "expected"),
     [
-        ("horizon_steps: 0", "controller.mpc.horizon_steps: Input should be greater than 0"),
+        ("horizon_steps: 0", "controller.mpc.horizon_steps: Input should be greater than or equal to 1"),
+        ("horizon_steps: 100000", "controller.mpc.horizon_steps: Input should be less than or equal to 1000"),
+        ("torque_limit: .inf", "controller.mpc.torque_limit: Input should be a finite number"),
         ("step: -0.05", "controller.mpc.step: Input should be greater than 0"),
         ("q: [1.0, 1.0, 1.0]", "controller.mpc.q"),
         ("q: [1.0, -1.0, 1.0, 1.0]", "controller.mpc.q.1: Input should be greater than or equal to 0"),

@@ -17,6 +17,7 @@ from acrobot_hil.sim.batch import BatchSettings, CaseParams, Outcome, simulate_b
 
 CFG = AcrobotConfig()
 PUSH_N = 1.0  # N along +x at the distal tip, t in [0, 3) s, starting upright
+PEAK_RAW = 32.34  # N·m: largest |τ_a| the law asks for on that push (measured, both integrators)
 
 
 def test_registered_and_config_driven() -> None:
@@ -60,6 +61,45 @@ def test_integrator_trims_a_constant_offset_away_and_reset_clears_it() -> None:
     assert ctl.torque(s, 0.0) == first
 
 
+def _frozen(ctl: LqrIntegralController, s: JointState) -> bool:
+    """Whether the integrator stands still at state ``s``: the raw torque of calls 10 ms apart.
+
+    A call integrates after computing its torque, so the third call is the first to see a change."""
+    ctl.reset()
+    first = ctl.torque(s, 0.0)
+    ctl.torque(s, 0.01)
+    return ctl.torque(s, 0.02) == first
+
+
+@pytest.mark.parametrize(
+    ("limit", "configured", "bound"),
+    [(100.0, None, 100.0), (100.0, 40.0, 40.0), (100.0, 400.0, 100.0)],
+    ids=["default-is-limits", "configured-lower", "never-above-limits"],
+)
+def test_integration_stops_above_limits_torque_unless_configured_lower(
+    limit: float, configured: float | None, bound: float
+) -> None:
+    cfg = parse_config({"limits": {"torque": limit}, "controller": {"lqr_integral": {"torque_limit": configured}}})
+    ctl = make_controller("lqr-integral", cfg)
+    assert isinstance(ctl, LqrIntegralController)
+    assert ctl.torque_limit == bound
+    k_p = float(ctl.gain[0])
+    for share, frozen in ((0.9, False), (1.1, True), (1.6, True)):
+        # θ_p alone, sized so that the law's raw output is share × bound (the integral starts at 0).
+        s = JointState(-share * bound / k_p, 0.0, 0.0, 0.0)
+        ctl.reset()
+        assert abs(ctl.torque(s, 0.0)) == pytest.approx(share * bound, rel=1e-12)
+        assert _frozen(ctl, s) is frozen, (share, bound)
+    # The batch law keeps the same bound, case by case.
+    shares = np.array([0.9, 1.1])
+    batch = JointState(-shares * bound / k_p, np.zeros(2), np.zeros(2), np.zeros(2))
+    ctl.reset()
+    u0 = ctl.torque_batch(batch, 0.0)
+    ctl.torque_batch(batch, 0.01)
+    u2 = ctl.torque_batch(batch, 0.02)
+    assert (u2 != u0).tolist() == [True, False]
+
+
 def _push_cfg(kind: str) -> AcrobotConfig:
     return parse_config(
         {
@@ -89,12 +129,17 @@ def test_recovers_from_the_push_in_the_batch_integrator() -> None:
     cases = CaseParams.uniform(1, CFG.plant, st, torque_limit=150.0)
     res = simulate_batch(CFG.plant, lambda: make_controller("lqr-integral", CFG), init, st, cases)
     assert res.outcome.tolist() == [Outcome.CONVERGED]
-    assert res.peak_torque[0] <= 150.0
+    # What the law itself asked for, before the batch simulator's clamp at 150 N·m: it recovers
+    # without ever reaching the bound (README: peak 32 N·m), so neither clamp nor anti-windup acted.
+    assert res.peak_torque_raw[0] == pytest.approx(PEAK_RAW, abs=0.5)
+    assert res.peak_torque_raw[0] <= 150.0
 
 
 def test_recovers_through_the_scalar_interface_in_the_offline_simulator() -> None:
     cfg = _push_cfg("lqr-integral")
     res = simulate(cfg, make_controller("lqr-integral", cfg))
     assert res.converged
-    assert res.peak_torque <= 150.0
+    raw = max(abs(s.tau_raw) for s in res.samples)  # the law's output, before the simulator's clamp
+    assert raw == pytest.approx(PEAK_RAW, abs=0.5)
+    assert raw <= 150.0
     assert abs(res.final.theta_p) < math.radians(2.0)

@@ -11,6 +11,7 @@ import numpy as np
 from typer.testing import CliRunner
 
 from acrobot_hil.cli.app import app
+from acrobot_hil.config import parse_config
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import JointState
@@ -38,7 +39,23 @@ def test_roa_upright_centre_converges_and_far_cases_do_not() -> None:
     assert np.count_nonzero(m != Outcome.CONVERGED) >= 70
     s = summary(r)
     assert sum(s["fractions"].values()) == 1.0
-    assert s["peak_torque_nm_all"]["max"] <= 150.0
+    # lqr has no bound of its own (n/a): far from upright it asks for far more than 150 N·m, and
+    # what reaches the plant is that raw demand clamped to the sweep's bound, case by case.
+    raw, applied = r.result.peak_torque_raw, r.result.peak_torque
+    assert float(raw.max()) > 10 * 150.0
+    np.testing.assert_array_equal(applied, np.minimum(raw, 150.0))
+    assert s["peak_torque_nm_all"]["max"] == 150.0
+
+
+def test_roa_mpc_plans_within_its_own_bound() -> None:
+    # The MPC's bound is its own (limits.torque here): its raw output stays inside it from every
+    # start, including those that need all of it; the sweep's clamp (1e9) never acts.
+    cfg = parse_config({"limits": {"torque": 150.0}, "controller": {"mpc": {"solve": "inline"}}})
+    r = run_roa(cfg, "mpc", RoaGrid.regular(3, 3), roa_settings(cfg, duration=0.5), 1e9)
+    raw = r.result.peak_torque_raw
+    np.testing.assert_array_equal(r.result.peak_torque, raw)
+    assert float(raw.max()) <= 150.0 + 1e-9
+    assert float(raw.max()) >= 0.999 * 150.0
 
 
 def test_roa_cli_writes_png_csv_and_summary(tmp_path: Path) -> None:

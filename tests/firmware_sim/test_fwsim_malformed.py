@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 
 import can
-from fwsim_rig import DRIVE, ENCODER, Rig, by_id, emcy_codes
+from fwsim_rig import DRIVE, ENCODER, Rig, by_id, emcy_codes, tpdo1
 
 from acrobot_hil.canopen import EmcyCode, NmtCommand, SdoAbortCode, State, sdo
 
@@ -64,14 +64,28 @@ def test_nmt_unknown_ids_sdo_short_rtr_extended(rig: Rig) -> None:
 def test_random_frames_never_break_the_emulator(rig: Rig) -> None:
     rng = random.Random(1234)
     rig.enable()
+    emu = rig.emu
+    rx0 = emu.counters.frames_rx
+    bad0 = emu.counters.malformed + emu.drive.counters.malformed + emu.encoder.counters.malformed
     for _ in range(3000):
         can_id = rng.choice([0x000, 0x080, 0x202, 0x302, 0x602, 0x603, 0x701, 0x7A0, rng.randrange(0x800)])
         data = bytes(rng.randrange(256) for _ in range(rng.randrange(9)))
         rig.raw(can_id, data)
         rig.take()
-    assert rig.emu.counters.internal_errors == 0
-    assert rig.emu.counters.frames_rx >= 3000
-    rig.nmt(NmtCommand.RESET_NODE)
+    assert emu.counters.internal_errors == 0
+    assert emu.counters.frames_rx - rx0 == 3000  # each frame handled exactly once, none lost or doubled
+    bad = emu.counters.malformed + emu.drive.counters.malformed + emu.encoder.counters.malformed
+    assert bad > bad0  # the storm did reach the rejection paths, and they counted instead of raising
+    frames = rig.nmt(NmtCommand.RESET_NODE)
+    # Both nodes rebooted: boot-up messages (0x700 + id, one 0x00 byte), defaults back.
+    assert [bytes(f.data) for f in by_id(frames, 0x700 + DRIVE) + by_id(frames, 0x700 + ENCODER)] == [b"\x00"] * 2
     assert rig.sdo().read_int(0x1000, 0, "u32") == 0x00020192
     assert rig.sdo(ENCODER).read_int(0x1000, 0, "u32") == 0x00020196
-    assert DRIVE == 2
+    # ... and the drive works again: enabled, a torque command reaches the demand and 0x6077.
+    rig.enable()
+    rig.rpdo(0x0F, 100)
+    rig.sync()
+    rig.rpdo(0x0F, 100)
+    got = tpdo1(rig.sync())
+    assert emu.drive.state is State.OPERATION_ENABLED and emu.drive.demand == 10.0
+    assert got is not None and got[2] == 100

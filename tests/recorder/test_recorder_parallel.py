@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import struct
-import time
 from pathlib import Path
 
 import numpy as np
@@ -15,12 +14,11 @@ WANT = {topics.STATE: ["theta_p", "omega_a"], topics.COMMAND: ["tau_a"]}
 
 
 def _log(path: Path) -> Path:
-    with Recorder.open(path, RunMetadata.collect(command="test"), None, flush_interval=0.02) as rec:
+    # Small chunks: several of them whatever the machine's load does to the flush timing.
+    with Recorder.open(path, RunMetadata.collect(command="test"), None, chunk_size=32 << 10) as rec:
         for i in range(4000):
             rec.log(topics.STATE, i * 1e-3, {"theta_p": float(i), "theta_a": 0.0, "omega_p": 0.0, "omega_a": -float(i)})
             rec.log(topics.COMMAND, i * 1e-3, {"tau_a": 0.5 * i, "tau_raw": 0.0})
-            if i % 400 == 0:
-                time.sleep(0.03)  # several chunks
     return path
 
 

@@ -120,12 +120,18 @@ def test_strings_with_brace_pairs_survive_bulk_decoding(tmp_path: Path) -> None:
     assert list(cols[topics.SAFETY_EVENTS]["reason"]) == [f"x}}{{y{i}" for i in range(50)]
 
 
-def test_non_finite_numbers_become_null(tmp_path: Path) -> None:
+def test_non_finite_numbers_are_absent_and_read_as_nan(tmp_path: Path) -> None:
+    """JSON has no NaN and the schemas have no null: the key is omitted, and columns read it as NaN."""
     path = tmp_path / "nan.mcap"
     with Recorder.open(path, RunMetadata.collect(command="test"), None) as rec:
         rec.log(topics.STATE, 0.0, {"theta_p": math.nan, "theta_a": math.inf, "omega_p": 1.0, "omega_a": 2.0})
+        rec.log(topics.STATE, 1e-3, {"theta_p": 0.5, "theta_a": 0.25, "omega_p": 1.0, "omega_a": 2.0})
     msgs = [m for tp, _, m in read_log(path) if tp == topics.STATE]
-    assert msgs == [{"theta_p": None, "theta_a": None, "omega_p": 1.0, "omega_a": 2.0}]
+    assert msgs[0] == {"omega_p": 1.0, "omega_a": 2.0}
+    cols, _ = read_columns(path, {topics.STATE: ["theta_p", "theta_a", "omega_a"]})
+    st = cols[topics.STATE]
+    assert math.isnan(st["theta_p"][0]) and math.isnan(st["theta_a"][0]) and st["omega_a"][0] == 2.0
+    assert st["theta_p"][1] == 0.5 and st["theta_a"][1] == 0.25
 
 
 def test_unknown_topic_is_rejected(tmp_path: Path) -> None:

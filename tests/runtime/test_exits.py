@@ -72,12 +72,26 @@ def _kinds(logs: Any) -> list[str]:
 def test_sigint_in_process_gives_a_controlled_stop(tmp_path: Path) -> None:
     cap = Capture()
     before = signal.getsignal(signal.SIGINT)
-    timer = threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
+    done = threading.Event()
+
+    def interrupt_once_running() -> None:
+        # Not after a fixed delay: on a busy machine the service may still be opening the recorder,
+        # before its handlers are installed. Operation enabled means the boot is over and the loop runs.
+        deadline = time.monotonic() + 60.0
+        while not done.is_set() and time.monotonic() < deadline:
+            emu = cap.emulator
+            if emu is not None and emu.drive.state is State.OPERATION_ENABLED and emu.drive.sync_count > 100:
+                os.kill(os.getpid(), signal.SIGINT)
+                return
+            time.sleep(0.01)
+
+    sender = threading.Thread(target=interrupt_once_running, daemon=True)
+    sender.start()
     try:
         out, logs = run(paper_config(runtime={"duration": 60.0}), tmp_path / "run.mcap", emulator_factory=cap)
     finally:
-        timer.cancel()
+        done.set()
+        sender.join(timeout=5.0)
     assert out.exit_code == EXIT_OK and out.result is not None
     assert out.result.stop_reason == "signal"
     assert [p for p, _ in out.result.phases] == ["torque_off", "quick_stop", "disable", "done"]
@@ -137,7 +151,8 @@ def test_nan_torque_trips_the_guard(tmp_path: Path, scripted: dict[str, Scripted
     assert out.exit_code == EXIT_SAFETY and out.result is not None
     assert out.result.trip is not None and out.result.trip.kind == "nan_guard" and out.result.trip.cycle == 49
     commands = [m for _, m in logs["/acrobot/command"]]
-    assert commands[49]["tau_a"] == 0.0 and commands[49]["tau_raw"] is None  # NaN is logged as null
+    # NaN is never logged as a number (null, or left out where the recorder omits absent values).
+    assert commands[49]["tau_a"] == 0.0 and commands[49].get("tau_raw") is None
     assert cap.emulator is not None and cap.emulator.motor.torque == 0.0
 
 
@@ -174,8 +189,15 @@ def test_dry_run_commands_zero_and_reports_violations_once(tmp_path: Path) -> No
     commands = [m for _, m in logs["/acrobot/command"]]
     assert all(m["tau_a"] == 0.0 for m in commands)
     assert any(abs(m["tau_raw"] or 0.0) > 1.0 for m in commands)  # the law still ran, for the record
-    kinds = _kinds(logs)
-    assert kinds.count("com_limit") <= 1 and kinds.count("angle_limit") <= 1  # the pendulum fell freely
+    # The pendulum fell freely: it left the envelope and stayed out for many cycles, which the dry run
+    # reports once per kind, never as a trip.
+    theta_a_max = paper_config().limits.theta_a_max
+    outside = [m for _, m in logs["/acrobot/state"] if abs(m["theta_a"]) > theta_a_max]
+    assert len(outside) > 10
+    envelope = [m for _, m in logs["/safety/events"] if m["kind"] in ("com_limit", "angle_limit", "velocity_limit")]
+    kinds = [m["kind"] for m in envelope]
+    assert "angle_limit" in kinds and len(kinds) == len(set(kinds))
+    assert not any(m["trip"] for m in envelope)
 
 
 # --- drive-side watchdogs: the controller dies or hangs -------------------------------------------------

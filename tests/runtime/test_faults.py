@@ -15,6 +15,7 @@ Whatever happens, the run ends with the emulated drive's torque at zero and the 
 from __future__ import annotations
 
 import itertools
+import math
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +54,7 @@ def test_overcurrent_emcy_stops_the_run(tmp_path: Path) -> None:
     assert out.result.phases[0][0] == "disable"  # the drive already took the torque away
     assert cap.emulator is not None and cap.emulator.drive.state is State.FAULT
     statuses = [m for _, m in logs["/drive/status"]]
-    assert any(m["emcy_code"] == 0x2310 for m in statuses)
+    assert any(m.get("emcy_code") == 0x2310 for m in statuses)
 
 
 def test_sync_ignored_trips_tpdo_timeout(tmp_path: Path) -> None:
@@ -97,10 +98,19 @@ def test_dropped_pdos_are_counted(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_delayed_tpdos_are_counted_late_in_wall_clock(tmp_path: Path) -> None:
     cap = Capture()
+    # What is tested is the bookkeeping of late TPDOs, not balance: the Acrobot hangs at rest with zero torque,
+    # so a host that a busy machine slows down cannot turn the run into an envelope stop.
+    hanging = {"theta_p": math.pi, "theta_a": 0.0, "omega_p": 0.0, "omega_a": 0.0}
     cfg = paper_config(
         # Generous drive watchdogs: this shared test machine stalls for tens of ms at times.
         bus={"sync_timeout_cycles": 2000, "rpdo_timeout_cycles": 2000},
-        emulator={"clock": "wall", "faults": {"delay_fraction": 0.05, "delay_ms": 3.0, "seed": 1}},
+        controller={"kind": "none"},
+        limits={"posture": "hanging"},
+        emulator={
+            "clock": "wall",
+            "initial": hanging,
+            "faults": {"delay_fraction": 0.05, "delay_ms": 3.0, "seed": 1},
+        },
         runtime={"duration": 1.0, "tpdo_timeout_cycles": 1000, "max_consecutive_misses": 100000},
     )
     out, _ = run(cfg, tmp_path / "run.mcap", emulator_factory=cap)
@@ -110,7 +120,13 @@ def test_delayed_tpdos_are_counted_late_in_wall_clock(tmp_path: Path) -> None:
 
 
 def test_corrupted_frames_end_with_torque_off(tmp_path: Path) -> None:
-    out, logs, _ = _faulted(tmp_path, runtime={"lockstep_tpdo_gap": 0.05}, corrupt_fraction=0.02, seed=5)
+    out, logs, cap = _faulted(tmp_path, runtime={"lockstep_tpdo_gap": 0.05}, corrupt_fraction=0.02, seed=5)
+    assert cap.emulator is not None
+    faults = cap.emulator.faults.counters
+    # The fault really happened, in both directions, before the run ended.
+    assert faults.corrupted_rx > 0 and faults.corrupted_tx > 0, faults
+    # ...and reached the host: flipped position bits are jumps that the plausibility check rejects.
+    assert "encoder_glitch" in _kinds(logs)
     assert out.exit_code in (EXIT_OK, EXIT_SAFETY)
     if out.exit_code == EXIT_SAFETY:
         assert out.result.trip.kind in {
@@ -120,5 +136,6 @@ def test_corrupted_frames_end_with_torque_off(tmp_path: Path) -> None:
             "drive_fault",
             "encoder_glitch",
             "emcy",
+            "torque_tracking",  # a flipped high bit in 0x6077 is an impossible torque
         }
     assert "torque_off" in _kinds(logs)

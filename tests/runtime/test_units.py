@@ -83,13 +83,47 @@ def test_cycle_stats_host_share_skips_cycles_without_tpdos() -> None:
     assert any(line.startswith("TPDO→RPDO") for line in s.lines())
 
 
+def test_cycle_stats_lost_slots_keep_their_lateness_and_no_latency() -> None:
+    period = 1_000_000
+    st = CycleStats(16)
+    st.record(10_000, 200_000, False)
+    # Woke 3.4 periods late: slots 0..2 are lost (3.4, 2.4, 1.4 periods late), the resumed cycle 0.4.
+    st.record_lost(3_400_000, 3, period)
+    st.record(400_000, 300_000, False)
+    assert st.n == 5 and st.lost == 3 and st.misses == 3
+    assert st.jitter_s()[1:4] == pytest.approx([3.4e-3, 2.4e-3, 1.4e-3])
+    latency = st.latency_s()
+    assert np.isnan(latency[1:4]).all() and latency[0] == pytest.approx(2e-4)
+    assert st.miss_flags().tolist() == [False, True, True, True, False]
+    s = st.summary()
+    assert s.jitter.max == pytest.approx(3.4e-3)  # the stall, not a one-period cap
+    assert s.latency.max == pytest.approx(3e-4) and s.latency.p50 == pytest.approx(2.5e-4)  # no fake 0s
+    assert s.lost == 3 and "(3 lost slots)" in "\n".join(s.lines())
+
+
+def test_cycle_stats_a_stall_counts_as_consecutive_misses_and_grows() -> None:
+    st = CycleStats(16)
+    st.record(0, 1, True)
+    st.record_lost(100_000_000, 100, 1_000_000)  # one 100-slot stall: past the capacity in one go
+    assert st.consecutive_misses == 101 and st.n == 101
+    assert st.jitter_s()[-1] == pytest.approx(1e-3) and np.isnan(st.latency_s()[1:]).all()
+    st.record(0, 1, False)
+    assert st.consecutive_misses == 0 and st.misses == 101 and st.n == 102
+
+
 def test_sleep_until_is_absolute() -> None:
     start = time.monotonic_ns()
     deadline = start + 3_000_000
     sleep_until(deadline)
     assert time.monotonic_ns() >= deadline
     sleep_until(start)  # a past deadline returns at once
-    sleep_until(time.monotonic_ns() + 200_000, spin_ns=100_000)
+    # With a spin, the sleep ends early and the busy-wait covers the rest: never before the deadline.
+    spun = time.monotonic_ns() + 200_000
+    sleep_until(spun, spin_ns=100_000)
+    assert time.monotonic_ns() >= spun
+    spun = time.monotonic_ns() + 50_000
+    sleep_until(spun, spin_ns=100_000)  # spin longer than the wait: all spin, still not early
+    assert time.monotonic_ns() >= spun
 
 
 def test_realtime_fallback_warns_once_and_restores() -> None:

@@ -20,6 +20,8 @@ from pathlib import Path
 import can
 import yaml
 
+from acrobot_hil.config.base import MAX_TIMEOUT
+
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 PAPER_CONFIG = REPO / "configs" / "paper.yaml"
@@ -63,7 +65,8 @@ def relaxed_timing(
         "emulator": {"clock": "lockstep", "lockstep_sync_timeout_s": sync_loss_s, "step": 0.0005},
         "runtime": {
             "pacing": "lockstep",
-            "boot_timeout": 30.0 * SLOW,
+            # The config caps every wait (MAX_TIMEOUT); the VM boots the nodes well inside it.
+            "boot_timeout": min(30.0 * SLOW, MAX_TIMEOUT),
             "sdo_timeout": 5.0 * SLOW,
             "state_timeout": 5.0 * SLOW,
             "lockstep_tpdo_wait": 5.0 * SLOW,

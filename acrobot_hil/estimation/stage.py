@@ -1,0 +1,71 @@
+"""The estimator stage: a controller that sees the estimate instead of the raw measurement.
+
+Composition, not a new loop: ``EstimatedController`` wraps any controller and is itself a controller, so the
+offline simulator, the batch sweeps and the bus loop run it unchanged (the same object in simulation and on the
+rig). Each call feeds the filter the measured angles and the torque applied since the previous call (the
+previous command, clamped to ``limits.torque`` as the host clamps it), then asks the wrapped law.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control.batch import BatchController
+from acrobot_hil.dynamics.state import JointState
+from acrobot_hil.estimation.kalman import Estimate, KalmanEstimator
+
+
+class EstimatedController(BatchController):
+    """``inner`` on the Kalman estimate; ``last_estimate`` is what it saw (for the log)."""
+
+    def __init__(self, inner: BatchController, cfg: AcrobotConfig, period: float | None = None) -> None:
+        s = cfg.estimator
+        self.inner = inner
+        self.name = inner.name
+        self.use_disturbance = s.use_disturbance
+        self.limit = cfg.limits.torque
+        # The filter's step is the period it is called at: the bus loop's when run over the bus.
+        dt = period if period is not None else 1.0 / cfg.sim.control_rate
+        self.estimator = KalmanEstimator(cfg.controller_model, s, dt, cfg.sim.encoder_counts_per_rev)
+        self._u: Any = 0.0
+        self.last_estimate: Estimate | None = None
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.estimator.reset()
+        self._u = 0.0
+        self.last_estimate = None
+
+    def _law(self, e: Estimate, t: float, batch: bool) -> Any:
+        x = JointState(e.theta_p, e.theta_a, e.omega_p, e.omega_a)
+        u = self.inner.torque_batch(x, t) if batch else self.inner.torque(x, t)
+        if self.use_disturbance:
+            u = u - e.d_a  # cancel what the filter sees acting on the elbow beyond the model
+        return u
+
+    def torque(self, state: JointState, t: float) -> float:
+        e = self.estimator.step(float(state.theta_p), float(state.theta_a), self._u)
+        self.last_estimate = e
+        u = float(self._law(e, t, batch=False))
+        self._u = min(self.limit, max(-self.limit, u)) if u == u else 0.0
+        return u
+
+    def torque_batch(self, state: JointState, t: float) -> np.ndarray:
+        tp = np.asarray(state.theta_p, dtype=float)
+        u_prev = self._u if isinstance(self._u, np.ndarray) and self._u.shape == tp.shape else np.zeros_like(tp)
+        e = self.estimator.step(tp, np.asarray(state.theta_a, dtype=float), u_prev)
+        self.last_estimate = e
+        u = np.asarray(self._law(e, t, batch=True), dtype=float)
+        self._u = np.clip(np.nan_to_num(u, nan=0.0), -self.limit, self.limit)
+        return u
+
+
+def with_estimator(controller: BatchController, cfg: AcrobotConfig, period: float | None = None) -> BatchController:
+    """``controller`` behind the configured estimator (``estimator.kind: none`` returns it unchanged)."""
+    return controller if cfg.estimator.kind == "none" else EstimatedController(controller, cfg, period)
+
+
+__all__ = ["EstimatedController", "with_estimator"]

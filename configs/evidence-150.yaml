@@ -1,0 +1,33 @@
+# configs/paper.yaml under a 150 N·m torque bound: the set-up of the published evidence
+# (bench/evidence/EVIDENCE.md: region of attraction, robustness, the Fig. 4 push).
+# The MPC plans, and LQR-I stops integrating, at limits.torque (their torque_limit defaults to
+# it), so this one number bounds the plant's torque and both controllers' designs.
+# SI units throughout; angles in rad unless a field name ends in _deg.
+plant:
+  l_p: 0.75
+  l_a: 0.5
+  m_p: 7.0
+  m_a: 8.0
+  g: 9.81
+
+controller:
+  kind: kapitza
+  kapitza:
+    k_p_theta: 900.0
+    k_d_theta: 900.0
+    k_p_r: 350.0
+    k_d_r: -900.0   # printed negative in section IV; kept literal
+    theta_des: 0.0
+    r_des: null     # null = fully extended CoM radius (paper-notes)
+
+limits:
+  torque: 150.0     # N·m
+
+sim:
+  duration: 10.0
+  step: 0.0001
+  control_rate: 1000.0
+  seed: 0
+  initial:
+    theta_p_deg: 10.0   # Fig. 3
+    theta_a_deg: -35.0
