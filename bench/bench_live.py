@@ -177,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     verdict = "met" if result["met"] else "NOT met"
     print(f"p99 latency live/off = {ratio_lat:.3f} (target ≤ {TARGET}: {verdict}); p99 jitter = {ratio_jit:.3f}")
     if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2, default=float))
     return 0
 

@@ -57,6 +57,7 @@ from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.dynamics.com import com_state
 from acrobot_hil.joint import JointConverter, JointScale
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
+from acrobot_hil.runtime.feedback import Feedback  # the same raw-feedback record the loop keeps
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
 
 _F2 = struct.Struct("<ff")
@@ -99,18 +100,6 @@ def host_sent(cid: int, controller_node: int) -> bool:
     return fn in _HOST_FUNCTIONS or (fn in ("HEARTBEAT", "EMCY") and node == controller_node)
 
 
-@dataclass
-class _Feedback:
-    statusword: int | None = None
-    pos_a: int = 0
-    vel_a: int = 0
-    torque_actual: int = 0
-    mode_display: int = 0
-    pos_p: int = 0
-    vel_p: int = 0
-    last_emcy: int | None = None
-
-
 class _Decoder:
     def __init__(self, cfg: AcrobotConfig, log: Callable[[str, float, dict[str, Any]], None]) -> None:
         try:
@@ -144,7 +133,7 @@ class _Decoder:
         self.emcy = layout.emcy_ids
         self.heartbeats = set(layout.heartbeat_ids) | {0x700 + bus.controller_node_id}
         self.controller_node = bus.controller_node_id
-        self.fb = _Feedback()
+        self.fb = Feedback()
         self.state = (math.nan, math.nan, math.nan, math.nan)
         self.tau: float | None = None
         self.cycle = -1
