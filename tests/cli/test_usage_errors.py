@@ -159,11 +159,14 @@ def test_version() -> None:
     assert (res.exit_code, res.output.strip()) == (0, __version__)
 
 
-def test_shell_completion_is_on() -> None:
+def test_shell_completion_is_on(monkeypatch: pytest.MonkeyPatch) -> None:
     exe = Path(sys.executable).with_name("acrobot-hil")
     env = {"_ACROBOT_HIL_COMPLETE": "complete_bash", "COMP_WORDS": "acrobot-hil ro", "COMP_CWORD": "1"}
     res = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60, env=env, check=False)
     assert res.returncode == 0, res.stderr
     assert set(res.stdout.split()) == {"roa", "robust"}
+    # Name the shell instead of letting typer detect it from the process tree: a CI job has no shell
+    # ancestor for shellingham to find (typer's own tests switch detection off the same way).
+    monkeypatch.setenv("_TYPER_COMPLETE_TEST_DISABLE_SHELL_DETECTION", "1")
     shown = CliRunner().invoke(app, ["--show-completion", "bash"])
     assert shown.exit_code == 0 and "_ACROBOT_HIL_COMPLETE" in shown.output
