@@ -28,7 +28,6 @@ a capture's own rx/tx is that of whatever tool recorded it.
 from __future__ import annotations
 
 import math
-import struct
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -57,24 +56,14 @@ from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.dynamics.com import com_state
 from acrobot_hil.joint import JointConverter, JointScale
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
-from acrobot_hil.runtime.feedback import Feedback  # the same raw-feedback record the loop keeps
+
+# The loop's own raw-feedback record, object→slot map and ground-truth frame codecs: one copy each.
+from acrobot_hil.runtime.feedback import FEEDBACK_SLOTS, TRUTH_PAIR, TRUTH_TAU, Feedback
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
 
-_F2 = struct.Struct("<ff")
-_TRUTH_TAU = struct.Struct("<fL")
 _QUEUE = 65536
 _WAIT_S = 30.0  # longest wait for the recorder to make room before the import gives up
 
-# Feedback field per mapped object (the loop's own names).
-_SLOTS = {
-    (Obj.STATUSWORD, 0): "statusword",
-    (Obj.POSITION_ACTUAL, 0): "pos_a",
-    (Obj.VELOCITY_ACTUAL, 0): "vel_a",
-    (Obj.TORQUE_ACTUAL, 0): "torque_actual",
-    (Obj.MODES_DISPLAY, 0): "mode_display",
-    (Obj.ENC_POSITION, 0): "pos_p",
-    (Obj.ENC_SPEED, 1): "vel_p",
-}
 # Commands that take the drive out of operation enabled ("disable operation" shares switch on's bits).
 _STOPS = frozenset({Command.QUICK_STOP, Command.DISABLE_VOLTAGE, Command.SHUTDOWN, Command.SWITCH_ON})
 _HOST_FUNCTIONS = frozenset({"RPDO1", "RPDO2", "RPDO3", "RPDO4", "SDO_RX"})
@@ -118,9 +107,9 @@ class _Decoder:
             p.cob_id: (
                 p,
                 [
-                    (_SLOTS[(e.index, e.subindex)], i)
+                    (FEEDBACK_SLOTS[(e.index, e.subindex)], i)
                     for i, e in enumerate(p.map.entries)
-                    if (e.index, e.subindex) in _SLOTS
+                    if (e.index, e.subindex) in FEEDBACK_SLOTS
                 ],
             )
             for p in layout.tpdos
@@ -234,11 +223,11 @@ class _Decoder:
         if len(data) != 8:
             return self._bad("truth")
         if cid == TRUTH_COB_ID_BASE:
-            self.truth[0], self.truth[1] = _F2.unpack(data)
+            self.truth[0], self.truth[1] = TRUTH_PAIR.unpack(data)
         elif cid == TRUTH_COB_ID_BASE + 1:
-            self.truth[2], self.truth[3] = _F2.unpack(data)
+            self.truth[2], self.truth[3] = TRUTH_PAIR.unpack(data)
         else:
-            self.truth[4] = _TRUTH_TAU.unpack(data)[0]
+            self.truth[4] = TRUTH_TAU.unpack(data)[0]
             tp, ta, wp, wa, tau = self.truth
             self.log(
                 topics.EMULATOR_TRUTH,

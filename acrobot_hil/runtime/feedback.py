@@ -19,11 +19,11 @@ from acrobot_hil.canopen.cia402 import Obj
 from acrobot_hil.runtime.layout import BusLayout
 from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, SdoGuard, TpdoWatch
 
-_F2 = struct.Struct("<ff")
-_TRUTH_TAU = struct.Struct("<fL")
+TRUTH_PAIR = struct.Struct("<ff")  # ground-truth frames 0x7A0/0x7A1: two float32
+TRUTH_TAU = struct.Struct("<fL")
 
 # Feedback slot per mapped object: the loop reads these names.
-_SLOTS = {
+FEEDBACK_SLOTS = {
     (Obj.STATUSWORD, 0): "statusword",
     (Obj.POSITION_ACTUAL, 0): "pos_a",
     (Obj.VELOCITY_ACTUAL, 0): "vel_a",
@@ -77,9 +77,9 @@ class FrameRouter:
         ] = {}
         for p in self.layout.tpdos:
             slots = [
-                (_SLOTS[(e.index, e.subindex)], i)
+                (FEEDBACK_SLOTS[(e.index, e.subindex)], i)
                 for i, e in enumerate(p.map.entries)
-                if (e.index, e.subindex) in _SLOTS
+                if (e.index, e.subindex) in FEEDBACK_SLOTS
             ]
             self._pdo[p.cob_id] = (p.cob_id, p.map.unpack, p.map.size, slots)
         self._emcy = self.layout.emcy_ids
@@ -139,11 +139,11 @@ class FrameRouter:
         if TRUTH_COB_ID_BASE <= cid <= TRUTH_COB_ID_BASE + 2 and len(msg.data) == 8:
             t = self.truth
             if cid == TRUTH_COB_ID_BASE:
-                t.theta_p, t.theta_a = _F2.unpack(msg.data)
+                t.theta_p, t.theta_a = TRUTH_PAIR.unpack(msg.data)
             elif cid == TRUTH_COB_ID_BASE + 1:
-                t.omega_p, t.omega_a = _F2.unpack(msg.data)
+                t.omega_p, t.omega_a = TRUTH_PAIR.unpack(msg.data)
             else:
-                t.tau, t.sync_count = _TRUTH_TAU.unpack(msg.data)
+                t.tau, t.sync_count = TRUTH_TAU.unpack(msg.data)
                 if self.on_truth is not None:
                     self.on_truth(t)
         return False
