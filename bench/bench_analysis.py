@@ -38,8 +38,8 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from acrobot_hil.analysis.data import WANTED
-from acrobot_hil.analysis.synthetic import lqr_law, sine_torque
 from acrobot_hil.config import AcrobotConfig, dump_config
+from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.dynamics import AcrobotModel, JointState, advance, com_state
 from acrobot_hil.recorder import RunMetadata, topics
 from acrobot_hil.recorder.columns import read_columns
@@ -52,7 +52,12 @@ READERS = ("columns", "naive")
 
 def _segment(cfg: AcrobotConfig, seconds: int) -> list[tuple[bytes, bytes, bytes, bytes]]:
     model = AcrobotModel.from_params(cfg.plant)
-    law = sine_torque(20.0, 20.0, lqr_law(model))
+    # The package's LQR plus a known 20 Hz, 20 N·m forcing: content for the analysis to chew on.
+    lqr = LqrController(cfg)
+
+    def law(s: JointState, t: float) -> float:
+        return lqr.torque(s, t) + 20.0 * math.sin(2.0 * math.pi * 20.0 * t)
+
     s = JointState(0.01, 0.0, 0.0, 0.0)
     out = []
     for i in range(seconds * RATE):

@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         f"kapitza numpy, per state, N={BATCH}": per_state_batch,
         "lqr": _block_timer(lambda s: lqr.torque(s, 0.0), states),
         "pfl": _block_timer(lambda s: pfl.torque(s, 0.0), states),
-        # The plant side, for the README's Physics section: one scalar RK4 step of the emulator's plant.
+        # The plant side, for docs/design.md's Physics section: one scalar RK4 step of the emulator's plant.
         RK4: _block_timer(lambda s: rk4_step(model, s, 10.0, 1e-4), states),
     }
     for fn in methods.values():  # warm-up: imports, caches, branch predictors

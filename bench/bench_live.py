@@ -1,16 +1,24 @@
 """What `run --live` costs the loop: SYNC→RPDO latency and wake-up jitter with and without the live view.
 
-    .venv/bin/python bench/bench_live.py                       # 1 kHz, 4 s runs, 5 interleaved pairs
+    .venv/bin/python bench/bench_live.py                       # 1 kHz, 4 s runs, 5 interleaved repeats
     .venv/bin/python bench/bench_live.py --repeats 9 --duration 10 --json out.json
 
-Each repeat is a pair of wall-clock runs on the built-in emulator (in process, virtual bus, recorder on, CAN
-frames logged), one without the live view and one with ``--live`` on a free loopback port and a real client:
-a separate process speaking the Foxglove WebSocket protocol (``websockets``) that subscribes to every
-advertised channel and reads every message, as a Foxglove app would. The two kinds alternate (off, live, off,
-live, ...), so both see the same machine load. The figures are the run's own loop statistics (``CycleStats``)
-over the balance phase; per kind the median over repeats of each run's p50/p99, and the ratio live/off of the
-median p99s. The target: p99 SYNC→RPDO latency with the live view within 1.1x of without. The machine's load
-(``os.getloadavg``) is printed before and after: on a shared machine, rerun it on a quiet one.
+Each repeat is three wall-clock runs on the built-in emulator (in process, virtual bus, recorder on, CAN frames
+logged), all from one config object (same seed, same everything): two without the live view ("off", "off2")
+and one with ``--live`` on a free loopback port and a real client: a separate process speaking the Foxglove
+WebSocket protocol (``websockets``) that subscribes to every advertised channel and reads every message, as a
+Foxglove app would. The order of the three rotates from repeat to repeat (off/live/off2, live/off2/off,
+off2/off/live, ...), so no kind always runs first or after the same neighbour, and all see the same load.
+The client process is started and ready before its run, knocking until the server is up (as a Foxglove app
+left open does), so no run waits for anything between starting its recorder and booting: an earlier version
+waited there for the client, a quiet start that only the live runs had. Every run starts after the same
+pause (``--settle``, 2 s).
+
+The figures are the run's own loop statistics (``CycleStats``) over the balance phase: per run p50/p99; per
+kind the median over repeats; and the ratio of median p99s, live over off (the target: SYNC→RPDO p99 with the
+live view within 1.1x of without). off2 over off is the same ratio between two runs that differ in nothing:
+the noise floor of this machine. A ratio closer to 1 than that floor is not a measured difference. The
+machine's load (``os.getloadavg``) is printed before and after: on a shared machine, rerun it on a quiet one.
 """
 
 from __future__ import annotations
@@ -18,11 +26,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import socket
 import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -31,27 +39,42 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_loop import bench_config, run_phase_slots, summarise
 
+from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.live import LiveAddress
+from acrobot_hil.recorder.topics import ALL_TOPICS
 from acrobot_hil.runtime.service import RunOptions, run_service
 
 TARGET = 1.1
 
-# The client: connect, subscribe to every channel it is told about, read until the server goes away.
+# The client: like a Foxglove app left open, it is up before the server and keeps trying to connect; then it
+# subscribes to the channels it is told about (all, or the topics in argv[2]) and reads until the server goes
+# away.
 CLIENT = r"""
-import json, sys
+import json, sys, time
 from websockets.sync.client import connect
 n = subs = 0
-with connect(sys.argv[1], subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"], max_size=None,
-             open_timeout=30) as ws:
+wanted = set(sys.argv[2].split(",")) if len(sys.argv) > 2 else None
+print("ready", flush=True)
+deadline = time.monotonic() + 120.0
+while True:
+    try:
+        ws = connect(sys.argv[1], subprotocols=["foxglove.websocket.v1", "foxglove.sdk.v1"], max_size=None,
+                     open_timeout=30)
+        break
+    except OSError:
+        if time.monotonic() > deadline:
+            raise
+        time.sleep(0.02)
+with ws:
     try:
         for frame in ws:
             if isinstance(frame, str):
                 m = json.loads(frame)
                 if m.get("op") == "advertise":
-                    s = [{"id": subs + i, "channelId": c["id"]} for i, c in enumerate(m["channels"])]
+                    chans = [c for c in m["channels"] if wanted is None or c["topic"] in wanted]
+                    s = [{"id": subs + i, "channelId": c["id"]} for i, c in enumerate(chans)]
                     subs += len(s)
                     ws.send(json.dumps({"op": "subscribe", "subscriptions": s}))
-                    print("subscribed", flush=True)
             elif frame[0] == 1:
                 n += 1
     except Exception:
@@ -60,55 +83,65 @@ print(json.dumps({"frames": n, "subscriptions": subs}), flush=True)
 """
 
 
-class Client:
-    """The viewer process; started from the service's ``live:`` line, before the loop runs."""
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
 
-    def __init__(self) -> None:
-        self.proc: subprocess.Popen[str] | None = None
-        self.subscribed = threading.Event()
+
+class Client:
+    """The viewer process, started and ready before the run, so that the run waits for nothing: an off run
+    and a live run go from recorder start to boot alike. It subscribes while the drive boots."""
+
+    def __init__(self, port: int, topics: list[str] | None = None) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", CLIENT, f"ws://127.0.0.1:{port}", *([",".join(topics)] if topics else [])],
+            stdout=subprocess.PIPE,
+            text=True,
+            stderr=subprocess.DEVNULL,
+        )
+        assert self.proc.stdout is not None
+        self.proc.stdout.readline()  # "ready": its imports are done, it is knocking
         self.result: dict[str, Any] = {}
 
-    def echo(self, line: str) -> None:
-        if line.startswith("live: ") and self.proc is None:
-            url = line.split()[1]
-            self.proc = subprocess.Popen(
-                [sys.executable, "-c", CLIENT, url], stdout=subprocess.PIPE, text=True, stderr=subprocess.DEVNULL
-            )
-            threading.Thread(target=self._read, daemon=True).start()
-            # Boot runs meanwhile; wait for the subscription so the whole balance phase is served.
-            self.subscribed.wait(30.0)
-
-    def _read(self) -> None:
-        assert self.proc is not None and self.proc.stdout is not None
-        for line in self.proc.stdout:
-            if line.startswith("subscribed"):
-                self.subscribed.set()
-            elif line.startswith("{"):
-                self.result = json.loads(line)
-
     def close(self) -> dict[str, Any]:
-        if self.proc is not None:
-            try:
-                self.proc.wait(30.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        try:
+            out, _ = self.proc.communicate(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        for line in out.splitlines():
+            if line.startswith("{"):
+                self.result = json.loads(line)
         return self.result
 
 
-def one_run(rate: float, duration: float, live: bool, out_dir: Path, realtime: bool) -> dict[str, Any]:
-    cfg = bench_config(rate, duration, realtime)
+KINDS = ("off", "live", "off2")
+
+
+def one_run(
+    cfg: AcrobotConfig, live: bool, out_dir: Path, settle: float = 0.0, topics: list[str] | None = None
+) -> dict[str, Any]:
+    # The same pause before every run, whatever its kind (the live run's client is already up and knocking):
+    # the previous run's processes have exited by now, and what they left behind settles.
+    port = free_port() if live else 0
+    client = Client(port, topics) if live else None
+    time.sleep(settle)
     path = out_dir / f"{'live' if live else 'off'}-{time.monotonic_ns()}.mcap"
-    client = Client()
-    opts = RunOptions(out=path, show_status=False, live=LiveAddress("127.0.0.1", 0) if live else None)
-    out = run_service(cfg, opts, echo=client.echo if live else (lambda _l: None))
-    seen = client.close() if live else {}
+    opts = RunOptions(out=path, show_status=False, live=LiveAddress("127.0.0.1", port) if live else None)
+    out = run_service(cfg, opts, echo=lambda _l: None)
+    seen = client.close() if client is not None else {}
     path.unlink(missing_ok=True)
     if out.result is None:
         raise SystemExit(f"the run did not run: {out.message}")
     st = out.result.stats
     n = run_phase_slots(st, out.result.run_cycles)
     row: dict[str, Any] = summarise(st.jitter_s()[:n], st.latency_s()[:n], st.miss_flags()[:n], st.host_s()[:n])
+    # A run the safety layer stopped early (a busy machine can make the loop miss enough to trip) is kept and
+    # flagged: leaving it out would pick the runs that fit.
+    row["ended"] = out.result.stop_reason == "end"
+    row["stop_reason"] = out.result.stop_reason
     if out.recorder is not None:
         row["recorder_dropped"] = out.recorder.dropped
     if out.live is not None:
@@ -122,16 +155,30 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--duration", type=float, default=4.0, help="balance phase of each run (s)")
-    ap.add_argument("--repeats", type=int, default=5, help="pairs of runs (off, live)")
+    ap.add_argument("--repeats", type=int, default=5, help="repeats of the three runs (off, live, off2)")
     ap.add_argument("--realtime", action="store_true", help="try SCHED_FIFO etc. (needs privileges)")
+    ap.add_argument("--settle", type=float, default=2.0, help="pause before every run, of every kind (s)")
+    ap.add_argument(
+        "--topics",
+        default=None,
+        help="comma-separated topics the client subscribes to (default: every channel, the worst case)",
+    )
     ap.add_argument("--json", type=Path, default=None, help="write the result here too")
     args = ap.parse_args(argv)
+    if args.repeats < 1 or not args.duration > 0 or not args.rate > 0 or not args.settle >= 0:
+        ap.error("--repeats, --duration and --rate must be positive, --settle not negative")
+    cfg = bench_config(args.rate, args.duration, args.realtime)  # one config for every run: same seed
+    wanted = None if args.topics is None else [t.strip() for t in args.topics.split(",") if t.strip()]
+    unknown = sorted(set(wanted or ()) - set(ALL_TOPICS))
+    if wanted is not None and (not wanted or unknown):
+        ap.error(f"--topics: unknown topic(s) {unknown} (known: {', '.join(ALL_TOPICS)})")
     load_before = os.getloadavg()
-    runs: dict[str, list[dict[str, Any]]] = {"off": [], "live": []}
+    runs: dict[str, list[dict[str, Any]]] = {kind: [] for kind in KINDS}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeats):
-            for kind in ("off", "live"):
-                row = one_run(args.rate, args.duration, kind == "live", Path(tmp), args.realtime)
+            order = KINDS[i % 3 :] + KINDS[: i % 3]
+            for kind in order:
+                row = one_run(cfg, kind == "live", Path(tmp), args.settle, wanted)
                 runs[kind].append(row)
                 extra = (
                     f", live sent {row['live_sent']} (no subscriber {row['live_unsubscribed']}), "
@@ -142,32 +189,57 @@ def main(argv: list[str] | None = None) -> int:
                 print(
                     f"[{i + 1}/{args.repeats}] {kind:4s}: latency p99 {row['latency_p99_us']:8.1f} µs, "
                     f"jitter p99 {row['jitter_p99_us']:8.1f} µs, misses {row['misses']:.0f} "
-                    f"({row['lost']:.0f} of {row['cycles']:.0f} slots lost){extra}",
+                    f"({row['lost']:.0f} of {row['cycles']:.0f} slots lost){extra}"
+                    + ("" if row["ended"] else f"; STOPPED EARLY: {row['stop_reason']}"),
                     flush=True,
                 )
     load_after = os.getloadavg()
     med = {
-        kind: {k: statistics.median(r[k] for r in rows) for k in rows[0] if isinstance(rows[0][k], int | float)}
+        kind: {
+            k: statistics.median(r[k] for r in rows)
+            for k in rows[0]
+            if isinstance(rows[0][k], int | float) and not isinstance(rows[0][k], bool)
+        }
         for kind, rows in runs.items()
     }
-    ratio_lat = med["live"]["latency_p99_us"] / med["off"]["latency_p99_us"]
-    ratio_jit = med["live"]["jitter_p99_us"] / med["off"]["jitter_p99_us"]
+    early = {kind: sum(not r["ended"] for r in rows) for kind, rows in runs.items()}
+
+    def ratio(a: str, b: str, key: str) -> float:
+        return float(med[a][key] / med[b][key])
+
+    ratio_lat = ratio("live", "off", "latency_p99_us")
+    ratio_jit = ratio("live", "off", "jitter_p99_us")
+    noise_lat = ratio("off2", "off", "latency_p99_us")
+    noise_jit = ratio("off2", "off", "jitter_p99_us")
+    # Per repeat, live against the mean of that repeat's two off runs; the median of those ratios.
+    paired = statistics.median(
+        lv["latency_p99_us"] / ((a["latency_p99_us"] + b["latency_p99_us"]) / 2)
+        for lv, a, b in zip(runs["live"], runs["off"], runs["off2"], strict=True)
+    )
     result = {
         "rate_hz": args.rate,
         "duration_s": args.duration,
         "repeats": args.repeats,
+        "settle_s": args.settle,
+        "topics": wanted or "all",
+        "realtime": args.realtime,
         "loadavg_before": load_before,
         "loadavg_after": load_after,
         "cpus": os.cpu_count(),
         "median": med,
         "ratio_latency_p99": ratio_lat,
         "ratio_jitter_p99": ratio_jit,
+        "noise_latency_p99_off2_over_off": noise_lat,
+        "noise_jitter_p99_off2_over_off": noise_jit,
+        "paired_latency_p99_median": paired,
         "target": TARGET,
         "met": ratio_lat <= TARGET,
+        "measurable": abs(noise_lat - 1.0) < TARGET - 1.0,
+        "stopped_early": early,
         "runs": runs,
     }
     print(f"load average before {load_before}, after {load_after} ({os.cpu_count()} CPUs)")
-    for kind in ("off", "live"):
+    for kind in KINDS:
         m = med[kind]
         print(
             f"{kind:4s} (median of {args.repeats}): latency p50 {m['latency_p50_us']:.1f} µs p99 "
@@ -176,6 +248,15 @@ def main(argv: list[str] | None = None) -> int:
         )
     verdict = "met" if result["met"] else "NOT met"
     print(f"p99 latency live/off = {ratio_lat:.3f} (target ≤ {TARGET}: {verdict}); p99 jitter = {ratio_jit:.3f}")
+    print(f"paired per repeat, live / mean(off, off2), median: {paired:.3f}")
+    floor = "" if result["measurable"] else f" (wider than the {TARGET - 1:.0%} target: 1.1x is not measurable here)"
+    print(f"noise floor off2/off: p99 latency {noise_lat:.3f}, p99 jitter {noise_jit:.3f}{floor}")
+    if any(early.values()):
+        print(
+            "warning: runs stopped early by the safety layer (kept in the medians): "
+            + ", ".join(f"{kind} {n} of {args.repeats}" for kind, n in early.items())
+            + "; the machine is too busy for these figures to mean much"
+        )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2, default=float))

@@ -49,6 +49,7 @@ import canopen
 import numpy as np
 
 from acrobot_hil.bus import CanTransport, open_transport
+from acrobot_hil.bus.cycle import layout_bound
 from acrobot_hil.canopen import CONTROLWORD, Command
 from acrobot_hil.canopen.scaling import Scaling
 from acrobot_hil.cli.common import with_overrides
@@ -361,6 +362,25 @@ def floor_summary(f: dict[str, Any]) -> dict[str, float]:
     }
 
 
+def wire_bound(cfg: AcrobotConfig, ours: dict[str, float], base: dict[str, float]) -> dict[str, float | None]:
+    """SYNC→RPDO beside its wire-time lower bound at ``bus.bitrate`` (acrobot_hil/bus/cycle.py): SYNC and
+    every TPDO on the wire before the RPDO can be queued, no stuff bits. Each loop's p99 minus the bound
+    is what the host adds on top of the wire (the target: within 50 µs at 1 Mbit/s). The benchmark's
+    own bus (the loopback socket, or the in-process bus) may carry frames faster than a real one does;
+    the bound is the wire's, whatever the bus under test."""
+    if cfg.bus.bitrate is None:
+        return {"bitrate": None, "sync_to_rpdo_bound_us": None, "rpdo_at_drive_bound_us": None}
+    bound = layout_bound(BusLayout.from_config(cfg.bus))
+    lo = bound.before_rpdo_s * 1e6
+    return {
+        "bitrate": float(cfg.bus.bitrate),
+        "sync_to_rpdo_bound_us": lo,
+        "rpdo_at_drive_bound_us": bound.total_s * 1e6,
+        "ours_latency_p99_over_bound_us": ours["latency_p99_us"] - lo,
+        "baseline_latency_p99_over_bound_us": base["latency_p99_us"] - lo,
+    }
+
+
 def multiple(value: float, floor: float) -> float | None:
     """``value`` as a multiple of the floor's; None (n/a) where the floor is 0 or either is not finite."""
     if not (math.isfinite(value) and math.isfinite(floor)) or floor == 0:
@@ -398,6 +418,17 @@ def table_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
                 key = f"{kind}_{stat}_us"
                 rows.append(_row(f"{rate} Hz loop, {label} {stat}", ours[key], unit, BASELINE, base[key]))
         rows.append(_row(f"{rate} Hz loop, deadline misses", ours["misses"], "", BASELINE, base["misses"]))
+        wire = r.get("wire") or {}
+        if wire.get("sync_to_rpdo_bound_us") is not None:
+            rows.append(
+                _row(
+                    f"{rate} Hz loop (ours), SYNC→RPDO p99",
+                    ours["latency_p99_us"],
+                    "µs",
+                    f"wire-time lower bound at {wire['bitrate']:g} bit/s",
+                    wire["sync_to_rpdo_bound_us"],
+                )
+            )
         if floor is None:
             continue
         for name, loop in (("ours", ours), ("baseline", base)):
@@ -527,6 +558,7 @@ def main(argv: list[str] | None = None) -> int:
                 floor.append(floor_summary(measure_floor(args.duration, rate, sched.cpu, sched)))
             r: dict[str, Any] = {"ours": median_of(ours), "baseline": median_of(base), "floor": median_of(floor)}
             r["vs_floor"] = {"ours": vs_floor(r["ours"], r["floor"]), "baseline": vs_floor(r["baseline"], r["floor"])}
+            r["wire"] = wire_bound(cfg, r["ours"], r["baseline"])
             results["rates"][f"{rate:g}"] = r
     where = f"separate process, {plumbing.socket} socket" if separate else "in-process thread, virtual bus"
     print(f"loop benchmark: {args.duration:g} s per run, median of {args.repeats} repeats (emulator: {where})")
@@ -544,6 +576,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{rate:>6} {'floor':<9} {f['lateness_p50_us']:8.0f} {f['lateness_p99_us']:8.0f} "
             f"{f['lateness_max_us']:8.0f} {'':>8} {'':>8} {'':>8} {f['misses']:7.0f}"
         )
+        w = r["wire"]
+        if w["sync_to_rpdo_bound_us"] is not None:
+            print(
+                f"{rate:>6} SYNC→RPDO wire-time bound {w['sync_to_rpdo_bound_us']:.0f} µs at {w['bitrate']:g} bit/s: "
+                f"p99 over it ours {w['ours_latency_p99_over_bound_us']:.0f} µs, "
+                f"baseline {w['baseline_latency_p99_over_bound_us']:.0f} µs"
+            )
         for name in ("ours", "baseline"):
             v = r["vs_floor"][name]
             print(

@@ -2,6 +2,8 @@
 # (bench/evidence/EVIDENCE.md: region of attraction, robustness, the Fig. 4 push).
 # The MPC plans, and LQR-I stops integrating, at limits.torque (their torque_limit defaults to
 # it), so this one number bounds the plant's torque and both controllers' designs.
+# Those runs were made on the perfect twin (true plant = this model, exact velocities, ideal motor),
+# so this config keeps it; configs/paper.yaml runs on the realistic twin (docs/twin.md).
 # SI units throughout; angles in rad unless a field name ends in _deg.
 plant:
   l_p: 0.75
@@ -31,3 +33,7 @@ sim:
   initial:
     theta_p_deg: 10.0   # Fig. 3
     theta_a_deg: -35.0
+
+emulator:
+  twin:
+    kind: perfect   # the plant the published evidence was measured on (docs/twin.md)

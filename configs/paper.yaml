@@ -17,6 +17,13 @@ controller:
     k_d_r: -900.0   # printed negative in section IV; kept literal
     theta_des: 0.0
     r_des: null     # null = fully extended CoM radius (paper-notes)
+    # Posture loop (our modification, docs/controllers.md): gains derived from the model at start-up
+    # (null = the law linearised at the upright equals the LQR with posture.q/r); clamp 0.1 rad.
+
+# The controller runs on a Kalman estimate from the quantised angles, not on the drive's differenced
+# velocity (one count at 1 kHz is 0.048 rad/s): docs/controllers.md.
+estimator:
+  kind: kalman
 
 limits:
   torque: 500.0

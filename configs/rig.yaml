@@ -10,7 +10,7 @@ plant:                    # the controller's model of your Acrobot
   g: 9.81
 
 controller:
-  kind: lqr               # best robustness score; the largest measured basin is mpc's (README, Evidence)
+  kind: lqr               # best robustness score; the largest measured basin is mpc's (docs/findings.md)
 
 limits:
   torque: 150.0           # |tau_a| clamp (N·m): what your drive and gearbox take
@@ -35,6 +35,9 @@ bus:
   rated_torque: 100.0            # 0x6076 (N·m): torque is sent in per-mille of it
   drive_eds: null                # path to your drive's EDS; null = the shipped one
   encoder_eds: null
+
+emulator:
+  truth_frames: false     # no emulator on a rig bus: nothing may send on 0x7A0..0x7A2 (ground truth)
 
 runtime:
   duration: 30.0

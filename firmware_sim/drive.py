@@ -57,6 +57,7 @@ from acrobot_hil.config.emulator import EmulatorConfig
 from firmware_sim.motor import Motor
 from firmware_sim.node import Node, SendFn
 from firmware_sim.plant import Plant
+from firmware_sim.sensors import wrap_i32
 from firmware_sim.store import SdoRefusedError, Value
 
 SUPPORTED_MODES = (Mode.CYCLIC_SYNC_TORQUE,)
@@ -83,7 +84,9 @@ class Cia402Drive(Node):
         # Called before the torque demand changes (wall mode: the plant is brought up to now first).
         self.before_torque_change: Callable[[], None] | None = None
         self._demand = 0.0  # torque demand (N·m) held over the next cycle
-        self.measured_torque = 0.0  # torque that acted over the last cycle (set by the emulator at SYNC)
+        # Torque of the motor current over the last cycle (set by the emulator at SYNC): what 0x6077 reports.
+        # The drive measures current, so the motor's lag shows in it and its ripple does not.
+        self.measured_torque = 0.0
         # Fault injection (faults.torque_actual_at): 0x6077 reports this raw value from then on, while the
         # torque applied to the plant (and the truth frames) stay what they are: a broken torque sensor.
         self.torque_actual_override: int | None = None
@@ -311,13 +314,19 @@ class Cia402Drive(Node):
         self.sample()
 
     def sample(self) -> None:
-        s, sc = self.plant.state, self.scaling
+        plant, sc = self.plant, self.scaling
+        s = plant.state
         tau = self.measured_torque
         rated_current = self.store.get_int(Obj.RATED_CURRENT) / 1000.0 or 1.0
         override = self.torque_actual_override
+        if plant.sensors is None or plant.filters is None:  # perfect twin: exact position and velocity
+            position, velocity = sc.rad_to_drive_counts(s.theta_a), sc.rad_s_to_drive_velocity(s.omega_a)
+        else:  # the firmware's: the counts it reads, and the velocity differenced from them (never ω)
+            position = wrap_i32(plant.sensors.counts(plant.n, s)[0])
+            velocity = sc.rad_s_to_drive_velocity(plant.filters.drive.velocity)
         self._sample = (
-            sc.rad_to_drive_counts(s.theta_a),
-            sc.rad_s_to_drive_velocity(s.omega_a),
+            position,
+            velocity,
             sc.torque_to_permille(tau) if override is None else override,
             max(-32768, min(32767, round(tau / self.motor.kt_joint / rated_current * 1000.0))),
         )

@@ -53,16 +53,23 @@ With ``hold_until_enabled`` (default) the plant is held at its initial state - a
 the pendulum - until the SYNC at which the drive first reaches Operation enabled; plant time
 (and every ``*_at`` fault time) counts from that SYNC.
 
-Ground truth: ``Emulator.truth`` (latest ``TruthSample``), the ``on_truth`` callback, and - with
-``emulator.truth_frames`` - CAN frames 0x7A0 (θ_p, θ_a float32 rad), 0x7A1 (ω_p, ω_a float32
-rad/s), 0x7A2 (τ applied float32 N·m, SYNC count uint32), sent after the TPDOs of each SYNC.
+The true plant is ``acrobot_hil.config.emulator.true_plant(cfg)``: by default the realistic twin
+(``emulator.twin``), whose drive and encoder report positions as quantised counts and velocities
+differenced from them (``firmware_sim.sensors``, over ``emulator.sensing.velocity_sample_time`` on the
+sub-step grid, in both clock modes), and whose motor has a current-loop lag and torque ripple
+(``firmware_sim.motor``). ``twin.kind: perfect`` is the model itself with exact sensing and an ideal
+motor: the emulator as it was before the twin, frame for frame.
+
+Ground truth (always the TRUE state, never the measurement): ``Emulator.truth`` (latest
+``TruthSample``), the ``on_truth`` callback, and - with ``emulator.truth_frames`` - CAN frames 0x7A0
+(θ_p, θ_a float32 rad), 0x7A1 (ω_p, ω_a float32 rad/s), 0x7A2 (τ applied float32 N·m, ripple
+included, SYNC count uint32), sent after the TPDOs of each SYNC (codec: ``acrobot_hil.canopen.truth``).
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
-import struct
 import threading
 import time
 from collections.abc import Callable
@@ -78,6 +85,8 @@ from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister
 from acrobot_hil.canopen.nmt import decode_nmt
 from acrobot_hil.canopen.od import load_od
 from acrobot_hil.canopen.sync import decode_sync
+from acrobot_hil.canopen.truth import decode_truth, encode_truth
+from acrobot_hil.config.emulator import emulator_step, sample_substeps, true_plant
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import JointState
 from firmware_sim.drive import Cia402Drive
@@ -86,13 +95,12 @@ from firmware_sim.faults import FaultInjector
 from firmware_sim.motor import Motor
 from firmware_sim.node import COMM_CYCLE_MAX_US, Node
 from firmware_sim.plant import Plant
+from firmware_sim.sensors import Sensors
 from firmware_sim.ticks import TickIntegrator
 
 _CHUNK_LEADS = 3  # idle work, once woken, runs this many leads ahead of now
 _SYNC_LEADS = 2  # after a SYNC, idle work runs this many leads past the nominal next one
 _RX_RETRY_S = 0.01  # pause after a failed receive; the watchdogs still run on every retry
-_F2 = struct.Struct("<ff")
-_TRUTH_TAU = struct.Struct("<fL")
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,14 +149,19 @@ class Emulator:
         self.clock = clock
         self.on_truth = on_truth
         bus, emu = cfg.bus, cfg.emulator
-        params = emu.plant if emu.plant is not None else cfg.plant
+        params = true_plant(cfg)
         ini = emu.initial if emu.initial is not None else cfg.sim.initial
         self.lockstep = emu.clock == "lockstep"
         pushes = emu.disturbances if emu.disturbances is not None else cfg.sim.disturbances
-        self.plant = Plant(
-            params, JointState(ini.theta_p, ini.theta_a, ini.omega_p, ini.omega_a), emu.step or cfg.sim.step, pushes
+        step = emulator_step(cfg)
+        # Realistic twin: the firmware's sensing (the config holds the sample time to whole steps).
+        sensors = (
+            None if emu.twin.kind == "perfect" else Sensors(bus, emu.sensing, sample_substeps(cfg), emu.faults.seed)
         )
-        self.motor = Motor(emu.motor, params.gear_ratio)
+        self.plant = Plant(
+            params, JointState(ini.theta_p, ini.theta_a, ini.omega_p, ini.omega_a), step, pushes, sensors
+        )
+        self.motor = Motor(emu.resolved_motor(), params.gear_ratio, step)
         self.faults = FaultInjector(emu.faults)
         self.counters = EmulatorCounters()
         self.drive = Cia402Drive(
@@ -476,10 +489,13 @@ class Emulator:
                 self._ticks.start(now)
             self.counters.sync_substeps += self._ticks.latch(now, self.drive.demand)
             # The torque that acted over the cycle just ended (before this SYNC's commands change it).
-            tau_applied = self.motor.kt_joint * self._ticks.head.current
+            head = self._ticks.head
+            tau_applied, tau_measured = head.tau, self.motor.kt_joint * head.current
+        elif self.lockstep and self.released:
+            tau_applied, tau_measured = self.plant.last_tau, self.motor.torque
         else:
-            tau_applied = self.motor.torque
-        self.drive.measured_torque = tau_applied
+            tau_applied = tau_measured = self.motor.torque
+        self.drive.measured_torque = tau_measured
         if self.released:
             self._fire_events()
         self.drive.on_sync(counter, now)
@@ -499,15 +515,8 @@ class Emulator:
         if self.on_truth is not None:
             self.on_truth(sample)
         if self.cfg.emulator.truth_frames:
-            base = cob.TRUTH_COB_ID_BASE
-            payloads = (
-                _F2.pack(s.theta_p, s.theta_a),
-                _F2.pack(s.omega_p, s.omega_a),
-                _TRUTH_TAU.pack(tau_applied, sample.sync & 0xFFFFFFFF),
-            )
-            self._send_burst(
-                [can.Message(arbitration_id=base + i, is_extended_id=False, data=p) for i, p in enumerate(payloads)]
-            )
+            frames = encode_truth(s.theta_p, s.theta_a, s.omega_p, s.omega_a, tau_applied, sample.sync)
+            self._send_burst([can.Message(arbitration_id=c, is_extended_id=False, data=p) for c, p in frames])
 
     # ---- diagnostics -------------------------------------------------------------------------------------
     def stats(self) -> dict[str, Any]:
@@ -520,13 +529,4 @@ class Emulator:
         }
 
 
-def decode_truth(frames: dict[int, bytes]) -> tuple[float, float, float, float, float, int] | None:
-    """(θ_p, θ_a, ω_p, ω_a, τ, sync) from the three truth frames keyed by COB-ID; None if one is missing."""
-    base = cob.TRUTH_COB_ID_BASE
-    try:
-        tp, ta = struct.unpack("<ff", frames[base])
-        wp, wa = struct.unpack("<ff", frames[base + 1])
-        tau, sync = struct.unpack("<fL", frames[base + 2])
-    except (KeyError, struct.error):
-        return None
-    return tp, ta, wp, wa, tau, sync
+__all__ = ["Emulator", "EmulatorCounters", "TruthSample", "decode_truth"]

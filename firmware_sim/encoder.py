@@ -5,6 +5,10 @@ range (2^32: the UNSIGNED32 position wraps and is read as two's-complement signe
 preset value (writing it makes the current position read as the preset), 0x6004 position value
 (UNSIGNED32 counts), 0x6030:01 speed value (INTEGER32 counts/s, the project's documented
 unit; CiA 406 leaves the speed unit to the device). Position and speed are sampled at SYNC.
+
+With the realistic twin (``emulator.twin``) the position is the sensor's quantised counts (noise
+optional) and the speed is differenced from them over ``emulator.sensing.velocity_sample_time``
+(``firmware_sim.sensors``); with the perfect twin both come from the exact state.
 """
 
 from __future__ import annotations
@@ -60,8 +64,23 @@ class EncoderNode(Node):
         self.store.set(0x6501, 0, value)
 
     def _raw_counts(self) -> int:
-        theta: float = self.plant.state.theta_p
-        return math.floor(theta * self.resolution / _TWO_PI + 0.5)
+        plant = self.plant
+        if plant.sensors is None:  # perfect twin: the exact angle, quantised at the set resolution
+            theta: float = plant.state.theta_p
+            return math.floor(theta * self.resolution / _TWO_PI + 0.5)
+        # The sensor's own counts (bus.encoder_counts_per_rev), scaled to the resolution set in 0x6001.
+        counts = int(plant.sensors.counts(plant.n, plant.state)[1])
+        physical = plant.sensors.cpr_p
+        return counts if self.resolution == physical else math.floor(counts * self.resolution / physical + 0.5)
+
+    def _speed(self) -> float:
+        """Speed (rad/s): exact (perfect twin) or differenced from the sensor's counts (realistic)."""
+        plant = self.plant
+        if plant.sensors is None or plant.filters is None:
+            omega: float = plant.state.omega_p
+            return omega
+        velocity: float = plant.filters.encoder.velocity
+        return velocity
 
     def _preset_hook(self, index: int, sub: int, value: Value) -> None:
         assert isinstance(value, int)
@@ -74,5 +93,5 @@ class EncoderNode(Node):
     def sample(self) -> None:
         pos = (self._raw_counts() + self.offset + self.glitch_counts) & 0xFFFFFFFF
         self.glitch_counts = 0
-        speed = math.floor(self.plant.state.omega_p * self.resolution / _TWO_PI + 0.5)
+        speed = math.floor(self._speed() * self.resolution / _TWO_PI + 0.5)
         self._sample = (pos, max(-0x80000000, min(0x7FFFFFFF, speed)))

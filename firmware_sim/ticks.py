@@ -8,7 +8,9 @@ them ahead while it has nothing else to do, and a SYNC only has to pick one (see
 
 Ticks kept: from the *head* (the plant state the nodes see, ``plant.state``/``plant.t``) to the
 *frontier* (the last tick computed). The ``Motor`` object holds the current at the frontier, so a
-``Motor.cut`` made after the frontier was computed lands on the frontier tick.
+``Motor.cut`` made after the frontier was computed lands on the frontier tick. Each tick also carries the
+firmware's velocity filters as of its last sample (realistic sensing, ``firmware_sim.sensors``): dropping
+ticks computed ahead drops their samples with them.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from acrobot_hil.dynamics import JointState, rk4_step
 from acrobot_hil.dynamics.disturbance import tip_force_at
 from firmware_sim.motor import Motor
 from firmware_sim.plant import Plant
+from firmware_sim.sensors import Filters
 
 _TICK_EPS = 1e-6  # of a tick: wall times that are a whole number of ticks in decimal stay on that tick
 
@@ -30,6 +33,8 @@ class Tick(NamedTuple):
     n: int
     state: JointState
     current: float  # motor current (A) at this tick: the one that acted over the step ending here
+    tau: float  # joint torque (N·m, ripple included) applied over the step ending here
+    filters: Filters | None  # velocity filters after the last sample at or before this tick (None: exact)
 
 
 class TickIntegrator:
@@ -47,7 +52,8 @@ class TickIntegrator:
     def start(self, wall: float) -> None:
         """Tick 0 = the plant as it is now, at wall time ``wall``."""
         self.wall0, self.t0 = wall, self.plant.t
-        self._ticks = deque([Tick(0, self.plant.state, self.motor.current)])
+        plant = self.plant
+        self._ticks = deque([Tick(0, plant.state, self.motor.current, self.motor.torque, plant.filters)])
 
     # ---- grid --------------------------------------------------------------------------------------------
     def tick_at(self, wall: float) -> int:
@@ -69,32 +75,36 @@ class TickIntegrator:
     def _sync_frontier(self) -> None:
         last = self._ticks[-1]
         if last.current != self.motor.current:  # cut since it was computed: the cut acts from here
-            self._ticks[-1] = last._replace(current=self.motor.current)
+            self._ticks[-1] = last._replace(current=self.motor.current, tau=self.motor.applied(last.state.theta_a))
 
     def extend(self, demand: float, steps: int, budget_s: float | None = None) -> int:
         """Compute up to ``steps`` more ticks with ``demand`` held (stop early once ``budget_s`` of CPU
         time is spent, after at least one step); returns the number computed. Same arithmetic per step
-        as ``Plant.advance``: motor first, then one RK4 step with its torque and the tip force at the
-        step's start."""
+        as ``Plant.advance``: motor first, then one RK4 step with its torque (ripple at the step's θ_a) and
+        the tip force at the step's start, then the velocity sample when the new tick is one."""
         if steps <= 0:
             return 0
         self._sync_frontier()
         plant, motor, h = self.plant, self.motor, self.h
         last = self._ticks[-1]
-        s, n = last.state, last.n
+        s, n, filters = last.state, last.n, last.filters
+        sensors = plant.sensors
         t_end = None if budget_s is None else time.perf_counter() + budget_s
         done = 0
         while done < steps:
             motor.step(demand, h)
+            tau = motor.applied(s.theta_a)
             fx, fy = tip_force_at(plant.disturbances, self.t0 + n * h) if plant.disturbances else (0.0, 0.0)
-            new = rk4_step(plant.model, s, motor.torque, h, fx, fy)
+            new = rk4_step(plant.model, s, tau, h, fx, fy)
             plant.substeps += 1
             n += 1
             if all(math.isfinite(v) for v in new):
                 s = new
             else:
                 plant.diverged = True  # hold the last finite state; the bus must keep carrying numbers
-            self._ticks.append(Tick(n, s, motor.current))
+            if sensors is not None and filters is not None and sensors.is_sample(n):
+                filters = sensors.sample(filters, n, s)
+            self._ticks.append(Tick(n, s, motor.current, tau, filters))
             done += 1
             if t_end is not None and time.perf_counter() >= t_end:
                 break
@@ -124,5 +134,6 @@ class TickIntegrator:
             while len(ticks) > 1 and ticks[1].n <= j:
                 ticks.popleft()
         head = ticks[0]
-        self.plant.state = head.state
-        self.plant.t = self.t0 + head.n * self.h
+        plant = self.plant
+        plant.state, plant.n, plant.filters, plant.last_tau = head.state, head.n, head.filters, head.tau
+        plant.t = self.t0 + head.n * self.h

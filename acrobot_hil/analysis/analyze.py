@@ -17,8 +17,8 @@ import numpy as np
 
 from acrobot_hil.analysis import kapitza
 from acrobot_hil.analysis.data import RunData, load_run
-from acrobot_hil.analysis.forces import ComForces, com_forces, com_kinematics
-from acrobot_hil.dynamics import AcrobotModel
+from acrobot_hil.analysis.forces import ComForces, com_forces
+from acrobot_hil.dynamics import AcrobotModel, com_state
 
 TOP_HARMONICS = 10
 
@@ -238,7 +238,8 @@ def analyze_data(d: RunData, opts: AnalysisOptions) -> AnalysisResult:
     u_r = kapitza.correction_from_coefficients(fk, a, b, mass, f_sep)
     potential = kapitza.binned_potential(windows.theta_slow, windows.u_corr_t)
     # Does the recorded model, driven by the logged torque, explain the logged motion?
-    _, _, vx, vy, _, _ = com_kinematics(model, d.theta_p, d.theta_a, d.omega_p, d.omega_a)
+    com = com_state(model, d.theta_p, d.theta_a, d.omega_p, d.omega_a, xp=np)
+    vx, vy = com.vx, com.vy
     dt = 1.0 / d.fs
     res = mass * np.hypot(np.gradient(vx, dt) - forces.ax, np.gradient(vy, dt) - forces.ay)
     cmd_vs_meas = None

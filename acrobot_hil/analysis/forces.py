@@ -43,24 +43,6 @@ class ComForces(NamedTuple):
     ay: np.ndarray
 
 
-def com_kinematics(
-    m: AcrobotModel, tp: np.ndarray, ta: np.ndarray, wp: np.ndarray, wa: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """CoM position (x, y), velocity (vx, vy), θ_s and r_s for arrays of joint states."""
-    ms = m.total_mass
-    k_p = (m.m_p * m.lc_p + m.m_a * m.l_p) / ms
-    k_a = m.m_a * m.lc_a / ms
-    s_p, c_p = np.sin(tp), np.cos(tp)
-    q = tp + ta
-    s_q, c_q = np.sin(q), np.cos(q)
-    wq = wp + wa
-    x = -k_p * s_p - k_a * s_q
-    y = k_p * c_p + k_a * c_q
-    vx = -k_p * c_p * wp - k_a * c_q * wq
-    vy = -k_p * s_p * wp - k_a * s_q * wq
-    return x, y, vx, vy, -np.arctan2(x, y), np.hypot(x, y)
-
-
 def com_forces(
     m: AcrobotModel,
     tp: np.ndarray,

@@ -22,7 +22,7 @@ eqs 34–35.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
@@ -88,7 +88,6 @@ class Windows:
     u_corr_r: np.ndarray  # J, eq. 47 correction from the radial force
     window_s: float
     hop_s: float
-    top_k: list[list[tuple[float, float, float]]] = field(default_factory=list)  # first windows: (f, a, b)
 
 
 def sliding_windows(
@@ -120,7 +119,6 @@ def sliding_windows(
     out_dom: list[np.ndarray] = []
     out_ut: list[np.ndarray] = []
     out_ur: list[np.ndarray] = []
-    top: list[list[tuple[float, float, float]]] = []
     for b0 in range(0, len(starts), block):
         st = starts[b0 : b0 + block]
         idx = st[:, None] + np.arange(w)[None, :]
@@ -137,15 +135,11 @@ def sliding_windows(
                 dom = freqs[peak]
                 dom[power.max(axis=1) <= 0] = np.nan
                 out_dom.append(dom)
-                if len(top) < 3:
-                    for row in range(min(3 - len(top), len(st))):
-                        best = np.argsort(power[row])[::-1][:5]
-                        top.append([(float(freqs[j]), float(a[row, j]), float(bb[row, j])) for j in best])
         out_t.append((st + w / 2) / fs)
         out_th.append(theta_slow[idx].mean(axis=1))
         out_r.append(r_s[idx].mean(axis=1))
     cat = np.concatenate
-    return Windows(cat(out_t), cat(out_th), cat(out_r), cat(out_dom), cat(out_ut), cat(out_ur), window_s, hop_s, top)
+    return Windows(cat(out_t), cat(out_th), cat(out_r), cat(out_dom), cat(out_ut), cat(out_ur), window_s, hop_s)
 
 
 @dataclass

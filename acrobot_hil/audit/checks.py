@@ -62,18 +62,20 @@ from acrobot_hil.audit.emcy import Trip
 from acrobot_hil.audit.emcy import findings as emcy_findings
 from acrobot_hil.canopen import State, decode_statusword
 from acrobot_hil.config.models import AcrobotConfig
-from acrobot_hil.dynamics import AcrobotModel
+from acrobot_hil.dynamics import AcrobotModel, com_state
 from acrobot_hil.recorder import topics
 from acrobot_hil.recorder.columns import Columns, read_columns
 from acrobot_hil.recorder.reader import LogError, LogInfo
 from acrobot_hil.safety.envelope import from_equilibrium
-from acrobot_hil.safety.events import EVENT_KINDS, EVENT_ROLES
+from acrobot_hil.safety.events import EVENT_KINDS, EVENT_ROLES, EventKind
 
 # From the runtime's one list: kinds that trip whenever they are logged (a log without the `trip`
 # flag falls back to these; "conditional" kinds trip only when their flag says so).
 TRIP_KINDS = frozenset(k for k in EVENT_KINDS if EVENT_ROLES[k] == "trip")
 # Kinds that show the torque going off as part of the stop (not merely a stop being asked for).
-TORQUE_OFF_KINDS = frozenset(k for k in ("torque_off", "end") if k in EVENT_KINDS)
+# Typed as EventKind, so a renamed or removed kind is a mypy error here, not a check that silently
+# finds nothing (tests/audit/test_event_kinds.py checks the same at run time).
+TORQUE_OFF_KINDS: frozenset[EventKind] = frozenset(("torque_off", "end"))
 FAULT_BIT = 0x0008
 
 WANTED: dict[str, list[str]] = {
@@ -189,6 +191,10 @@ class AuditContext:
     def kinds(self) -> list[str]:
         ev = self.events
         return [str(k) for k in ev["kind"]] if ev is not None else []
+
+    def count(self, kind: EventKind) -> int:
+        """Logged events of ``kind``; typed, so a kind the runtime's list lacks is a mypy error."""
+        return self.kinds.count(kind)
 
     @property
     def drive(self) -> Columns | None:
@@ -357,11 +363,10 @@ class ComAngle(AuditCheck):
             theta_s = ctx.cols[topics.COM]["theta_s"]
             src = ""
         else:
-            from acrobot_hil.analysis.forces import com_kinematics
-
+            # The CoM kinematics come from dynamics (down the data path), not from the analysis package.
             st = ctx.cols[topics.STATE]
             m = AcrobotModel.from_params(ctx.cfg.plant)
-            theta_s = com_kinematics(m, st["theta_p"], st["theta_a"], st["omega_p"], st["omega_a"])[4]
+            theta_s = com_state(m, st["theta_p"], st["theta_a"], st["omega_p"], st["omega_a"], xp=np).theta_s
             src = "from /acrobot/state (no /acrobot/com)"
         theta_s = from_equilibrium(np.asarray(theta_s, dtype=float), ctx.cfg.limits.posture)
         com = _envelope(self.name, [theta_s], ctx.cfg.limits.com_angle_max, "rad")
@@ -412,7 +417,7 @@ class TpdoTimeouts(AuditCheck):
         return "no /loop/timing"
 
     def evaluate(self, ctx: AuditContext) -> Check:
-        tpdo = ctx.kinds.count("tpdo_timeout")
+        tpdo = ctx.count("tpdo_timeout")
         allowed = ctx.cfg.audit.max_tpdo_timeouts
         return Check(self.name, "pass" if tpdo <= allowed else "fail", str(tpdo), f"<= {allowed}")
 
@@ -431,7 +436,7 @@ class DriveFaults(AuditCheck):
         assert ctx.drive is not None
         sw = ctx.drive["statusword"]
         faults = int(np.sum((np.nan_to_num(sw, nan=0.0).astype(np.int64) & FAULT_BIT) != 0))
-        fault_events = ctx.kinds.count("drive_fault")
+        fault_events = ctx.count("drive_fault")
         ok = faults == 0 and fault_events == 0
         value = f"{faults} fault statuswords, {fault_events} drive_fault events"
         return Check(self.name, "pass" if ok else "fail", value, "0")
@@ -450,7 +455,7 @@ class EmcyFrames(AuditCheck):
     def evaluate(self, ctx: AuditContext) -> Check:
         can = ctx.cols[topics.CAN_FRAMES] if ctx.has(topics.CAN_FRAMES) else None
         window_s = ctx.cfg.audit.torque_off_within_cycles / ctx.cfg.bus.cycle_rate
-        return _emcy_check(can, ctx.drive, ctx.events, ctx.kinds.count("emcy"), window_s)
+        return _emcy_check(can, ctx.drive, ctx.events, ctx.count("emcy"), window_s)
 
 
 class TorqueOffAfterEvents(AuditCheck):

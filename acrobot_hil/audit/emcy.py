@@ -23,10 +23,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from acrobot_hil.recorder.columns import Columns
+from acrobot_hil.safety.events import EventKind
 
 EMCY_FIRST, EMCY_LAST = 0x081, 0x0FF
 NO_ERROR = 0x0000
-REACTION_KINDS = frozenset({"emcy", "drive_fault"})
+# Kinds of the runtime's one list (acrobot_hil.safety.events) that answer an EMCY; typed, so a rename fails mypy.
+REACTION_KINDS: frozenset[EventKind] = frozenset({"emcy", "drive_fault"})
 _EPS = 1e-9  # s: frames and events of one cycle share its log time
 
 

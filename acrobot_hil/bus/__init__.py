@@ -23,8 +23,9 @@ from typing import Any
 import can
 
 FrameTap = Callable[[can.Message, str], None]
+WIRE_INTERFACE = "acrobot-wire"  # the wire-timed virtual bus (acrobot_hil.bus.wirebus)
 
-__all__ = ["CanTransport", "FrameTap", "Transport", "TransportError", "open_transport"]
+__all__ = ["WIRE_INTERFACE", "CanTransport", "FrameTap", "Transport", "TransportError", "open_transport"]
 
 
 class TransportError(Exception):
@@ -158,7 +159,8 @@ class CanTransport(Transport):
 def open_transport(interface: str, channel: str, bitrate: int | None = None, **kwargs: Any) -> CanTransport:
     """Open any python-can interface as a ``Transport``.
 
-    ``bitrate`` is passed on only where it means something (not for ``virtual``).
+    ``bitrate`` is passed on only where it means something (not for ``virtual``); ``acrobot-wire`` (the
+    wire-timed virtual bus of ``acrobot_hil.bus.wirebus``) times every frame at it.
     ``udp_multicast`` is refused: this project keeps CAN traffic off the network.
     """
     if interface == "udp_multicast":
@@ -167,7 +169,13 @@ def open_transport(interface: str, channel: str, bitrate: int | None = None, **k
     if bitrate is not None and interface not in ("virtual", "socketcan"):
         args["bitrate"] = bitrate
     try:
-        bus = can.Bus(interface=interface, channel=channel, **args)
+        if interface == WIRE_INTERFACE:
+            # Opened directly, so it works whether or not the package's can.interface entry point is installed.
+            from acrobot_hil.bus.wirebus import WireBus
+
+            bus: can.BusABC = WireBus(channel, **args)
+        else:
+            bus = can.Bus(interface=interface, channel=channel, **args)
     except (can.CanError, OSError, ValueError, ImportError, TypeError) as err:
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise TransportError(f"cannot open {interface} channel {channel!r}: {first}") from None

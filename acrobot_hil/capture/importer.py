@@ -49,6 +49,7 @@ from acrobot_hil.canopen import (
     emcy_name,
 )
 from acrobot_hil.canopen.cia402 import Command, Obj, decode_controlword
+from acrobot_hil.canopen.truth import TRUTH_PAIR, TRUTH_TAU
 from acrobot_hil.capture.formats import CaptureError, CaptureFormat
 from acrobot_hil.command import TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
@@ -57,8 +58,8 @@ from acrobot_hil.dynamics.com import com_state
 from acrobot_hil.joint import JointConverter, JointScale
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 
-# The loop's own raw-feedback record, object→slot map and ground-truth frame codecs: one copy each.
-from acrobot_hil.runtime.feedback import FEEDBACK_SLOTS, TRUTH_PAIR, TRUTH_TAU, Feedback
+# The loop's own raw-feedback record and object→slot map, and the one ground-truth codec: one copy each.
+from acrobot_hil.runtime.feedback import FEEDBACK_SLOTS, Feedback
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
 
 _QUEUE = 65536

@@ -8,14 +8,6 @@ from typing import NoReturn
 import typer
 
 
-class UserError(Exception):
-    """An error caused by the user's input or environment; printed as one line."""
-
-    def __init__(self, message: str, exit_code: int = 2) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
-
-
 def fail(message: str, exit_code: int = 2) -> NoReturn:
     """Print ``error: message`` to stderr and exit; multi-line messages keep one problem per line."""
     for line in message.splitlines() or [""]:

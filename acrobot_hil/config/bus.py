@@ -62,6 +62,11 @@ class BusConfig(StrictModel):
     interface: str = Field(default="virtual", description="python-can interface (socketcan, virtual, pcan, ...).")
     channel: str = Field(default="acrobot", description="python-can channel (vcan0, can0, PCAN_USBBUS1, ...).")
     bitrate: int | None = Field(default=1_000_000, gt=0, description="Bit rate (bit/s); ignored by virtual/socketcan.")
+    wire_time: bool = Field(
+        default=True,
+        description="Built-in emulator: each frame takes its length in bits at bitrate on the virtual bus "
+        "(acrobot-wire, arbitration by id); false = python-can's virtual bus, no wire time.",
+    )
     cycle_rate: PositiveFloat = Field(default=1000.0, description="SYNC / control rate (Hz); 0x1006 = 1e6/rate µs.")
     controller_node_id: NodeId = Field(default=1, description="Node id of the controller (its heartbeat).")
     drive_node_id: NodeId = 2
@@ -80,6 +85,13 @@ class BusConfig(StrictModel):
         description="Drive faults after this many cycle periods without a SYNC (wall clock).",
     )
     sync_counter_overflow: int = Field(default=0, ge=0, le=240, description="0x1019: 0 = SYNC without counter.")
+    sync_source: Literal["auto", "user", "kernel"] = Field(
+        default="user",
+        description="Who times SYNC on a wall-clock run: kernel = CAN_BCM (socketcan only), user = the loop; "
+        "auto = kernel where the interface has it. Lockstep always sends SYNC from the loop. Default user: "
+        "in the qemu/TCG VM only 36-43 % of the BCM task's SYNCs arrived (docs/loop-limits.md), so kernel "
+        "SYNC is opt-in until its period is measured on real hardware.",
+    )
     drive_counts_per_rev: int = Field(default=131072, gt=0, description="0x6064 counts per joint revolution.")
     encoder_counts_per_rev: int = Field(default=65536, gt=0, description="Encoder 0x6001 counts per revolution.")
     rated_torque: PositiveFloat = Field(default=100.0, description="0x6076 rated torque at the joint (N·m).")

@@ -17,6 +17,7 @@ from acrobot_hil.config.estimator import EstimatorSettings
 from acrobot_hil.config.lqr_integral import LqrIntegralGains
 from acrobot_hil.config.mpc import MpcSettings
 from acrobot_hil.config.sysid import ExcitationSettings
+from acrobot_hil.controller_names import ControllerKind
 
 
 class Friction(StrictModel):
@@ -74,20 +75,47 @@ class PlantParams(StrictModel):
 class PostureLoop(StrictModel):
     """Outer posture loop of the ``kapitza`` variant (not in the paper; ``kapitza-literal`` ignores it).
 
-    θ_sdes = θ_des + clamp(k_a·θ_a + d_a·θ̇_a + k_p·θ_p + d_p·θ̇_p, ±limit). The literal law
-    (eqs 25–28) leaves the posture and the angular momentum about the base unregulated at
-    first order (a double zero eigenvalue at upright); this term closes that loop. Defaults: the
-    θ_a/θ̇_a gains that minimise the spectral abscissa of the closed loop linearised at upright on
-    the section IV plant, rounded to 3 decimals (``acrobot_hil.control.tuning.tune_posture``:
-    −0.00879, −0.02291 s, slowest mode −0.401 1/s; −0.392 1/s at the rounded gains); θ_p/θ̇_p
-    feeds are off.
+    The literal law (eqs 25–28) leaves the posture and the angular momentum about the base unregulated at
+    first order (a double zero eigenvalue at upright); this term closes that loop:
+
+    θ_sdes = θ_des + clamp(k_p·θ_p + k_a·θ_a + d_p·θ̇_p + d_a·θ̇_a + k_i·∫θ_a dt, ±limit).
+
+    Gains left unset (all five ``null``, the default) are DERIVED from the controller's model when the
+    controller is built (``acrobot_hil.control.posture``): the gains for which the law linearised at the
+    upright equals the LQR state feedback, augmented with ∫θ_a dt, with weights ``q``/``q_integral``/``r``
+    on that model, so a different (identified) plant gets its own gains. The integral is off by default
+    (``q_integral: 0``): against Coulomb friction at the base joint it did not help (docs/controllers.md).
+    Any gain given explicitly makes the loop explicit: the given
+    values are used as they are and the unset ones are 0 (the earlier two-gain loop was k_a = −0.009,
+    d_a = −0.023 s, ``acrobot_hil.control.tuning.tune_posture``).
     """
 
-    k_a: float = Field(default=-0.009, description="θ_sdes gain on θ_a (rad/rad).")
-    d_a: float = Field(default=-0.023, description="θ_sdes gain on θ̇_a (s).")
-    k_p: float = Field(default=0.0, description="θ_sdes gain on θ_p (rad/rad).")
-    d_p: float = Field(default=0.0, description="θ_sdes gain on θ̇_p (s).")
-    limit: PositiveFloat = Field(default=0.35, description="Clamp on the posture term |Δθ_sdes| (rad).")
+    k_a: float | None = Field(default=None, description="θ_sdes gain on θ_a (rad/rad); null = derived.")
+    d_a: float | None = Field(default=None, description="θ_sdes gain on θ̇_a (s); null = derived.")
+    k_p: float | None = Field(default=None, description="θ_sdes gain on θ_p (rad/rad); null = derived.")
+    d_p: float | None = Field(default=None, description="θ_sdes gain on θ̇_p (s); null = derived.")
+    k_i: float | None = Field(
+        default=None, description="θ_sdes gain on the integral ∫θ_a dt (1/s); null = derived (0 when others are set)."
+    )
+    limit: PositiveFloat = Field(default=0.1, description="Clamp on the posture term |Δθ_sdes| (rad).")
+    q: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = Field(
+        default=(100.0, 100.0, 10.0, 10.0),
+        description="Derived gains only: LQR state weights on (θ_p, θ_a, θ̇_p, θ̇_a) the upright linearisation matches.",
+    )
+    r: PositiveFloat = Field(default=1.0, description="Derived gains only: LQR weight on τ_a.")
+    q_integral: NonNegFloat = Field(
+        default=0.0,
+        le=1e9,
+        description="Derived gains only: LQR weight on ∫θ_a dt (1/(rad² s²)); 0 (default) = no integral action.",
+    )
+    integral_limit: PositiveFloat = Field(
+        default=0.5, le=100.0, description="Clamp on |∫θ_a dt| (rad·s), anti-windup; frozen while the clamp is active."
+    )
+
+    @property
+    def derived(self) -> bool:
+        """True when no gain is given: the controller derives all five from its model."""
+        return self.k_a is None and self.d_a is None and self.k_p is None and self.d_p is None and self.k_i is None
 
 
 class KapitzaGains(StrictModel):
@@ -147,7 +175,7 @@ class PflGains(StrictModel):
 
 
 class ControllerConfig(StrictModel):
-    kind: Literal["kapitza", "kapitza-literal", "lqr", "pfl", "none", "lqr-integral", "mpc", "sysid"] = "kapitza"
+    kind: ControllerKind = "kapitza"
     kapitza: KapitzaGains = KapitzaGains()
     lqr: LqrWeights = LqrWeights()
     pfl: PflGains = PflGains()
@@ -257,7 +285,7 @@ class SimSettings(StrictModel):
 # Section modules import PlantParams and friends from this (then partly loaded) module, so they come last.
 from acrobot_hil.config.audit import AuditLimits  # noqa: E402
 from acrobot_hil.config.bus import BusConfig  # noqa: E402
-from acrobot_hil.config.emulator import EmulatorConfig  # noqa: E402
+from acrobot_hil.config.emulator import EmulatorConfig, sample_substeps  # noqa: E402
 from acrobot_hil.config.runtime import RuntimeConfig  # noqa: E402
 
 
@@ -277,3 +305,8 @@ class AcrobotConfig(StrictModel):
     @property
     def controller_model(self) -> PlantParams:
         return self.controller.model if self.controller.model is not None else self.plant
+
+    @model_validator(mode="after")
+    def _velocity_sample_time_whole_steps(self) -> AcrobotConfig:
+        sample_substeps(self)  # the emulator's step may come from sim.step: checked here, with both known
+        return self

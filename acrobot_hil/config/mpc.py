@@ -47,6 +47,25 @@ class MpcSettings(StrictModel):
         default=None,
         description="|τ_a| bound inside the optimisation (N·m); None = limits.torque, and never above it.",
     )
+    disturbance: Literal["auto", "observer", "none"] = Field(
+        default="auto",
+        description="Where the plan's disturbance estimate d̂ comes from. auto: the estimator stage's (estimator.kind: "
+        "kalman) when the MPC runs behind it, else the MPC's own momentum observer; observer: always its own; none: "
+        "d̂ = 0 (no disturbance estimate).",
+    )
+    tracking: bool = Field(
+        default=False,
+        description="Between re-plans, close a loop at the control rate around the plan: "
+        "τ = τ_plan − K (x̂ − x_plan(t)), K the upright LQR gain for q and tracking_r, while the state is within "
+        "tracking_band of the plan. For quantised sensing (docs/mpc.md); off = the plan's input alone, as before.",
+    )
+    tracking_r: PositiveFloat = Field(
+        default=1e-3, description="Weight on τ_a of the tracking loop's LQR gain (1/(N·m)²); smaller = stiffer."
+    )
+    tracking_band: NonNegFloat = Field(
+        default=1.0,
+        description="The tracking loop acts while |x̂ − x_plan| ≤ this × (0.05 rad, 0.05 rad, 0.5 rad/s, 0.5 rad/s).",
+    )
     solve: Literal["auto", "inline", "background"] = Field(
         default="auto",
         description="Where re-plans are solved. inline: in the control call, deterministic (simulation, lockstep, "

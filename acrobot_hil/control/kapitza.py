@@ -46,13 +46,14 @@ algebra simplified by the identities P ≡ 1, C_pxs − C_pyc ≡ 0 and closed f
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from acrobot_hil.config.models import AcrobotConfig
-from acrobot_hil.control.batch import BatchController, wrap
+from acrobot_hil.control.batch import BatchController, wrap, wrap_array
 from acrobot_hil.control.kapitza_law import KapitzaLaw, terms
+from acrobot_hil.control.linearise import without_coulomb
 from acrobot_hil.dynamics.state import JointState
 
 _sin, _cos, _sqrt, _atan2 = math.sin, math.cos, math.sqrt, math.atan2
@@ -105,6 +106,7 @@ class _Fast(NamedTuple):
     pda: float
     pkp: float
     pdp: float
+    pki: float
     plim: float
     posture: bool
 
@@ -147,13 +149,17 @@ def _fast_constants(law: KapitzaLaw) -> _Fast:
         law.posture_d_a,
         law.posture_k_p,
         law.posture_d_p,
+        law.posture_k_i,
         law.posture_limit,
-        bool(law.posture_k_a or law.posture_d_a or law.posture_k_p or law.posture_d_p),
+        bool(law.posture_k_a or law.posture_d_a or law.posture_k_p or law.posture_d_p or law.posture_k_i),
     )
 
 
-def kapitza_torque(c: _Fast, tp: float, ta: float, wp: float, wa: float) -> tuple[float, VirtualInputs]:
-    """Eqs 6–28 on floats: τ_a (N·m) and the virtual inputs. Same law as ``kapitza_law.terms``."""
+def kapitza_torque(
+    c: _Fast, tp: float, ta: float, wp: float, wa: float, integral: float = 0.0
+) -> tuple[float, VirtualInputs]:
+    """Eqs 6–28 on floats: τ_a (N·m) and the virtual inputs. Same law as ``kapitza_law.terms``;
+    ``integral``: the posture loop's ∫θ_a dt (rad·s)."""
     sp, cp = _sin(tp), _cos(tp)
     q = tp + ta
     sq, cq = _sin(q), _cos(q)
@@ -188,7 +194,7 @@ def kapitza_torque(c: _Fast, tp: float, ta: float, wp: float, wa: float) -> tupl
     th_des = c.th_des
     if c.posture:
         # Wrapped so that a full turn of either joint does not change the posture command.
-        d = c.pka * _wrap(ta) + c.pda * wa + c.pkp * _wrap(tp) + c.pdp * wp
+        d = c.pka * _wrap(ta) + c.pda * wa + c.pkp * _wrap(tp) + c.pdp * wp + c.pki * integral
         th_des += c.plim if d > c.plim else (-c.plim if d < -c.plim else d)
     T = -c.kpt * (th - th_des) - c.kdt * om
     R = -c.kpr * (r - c.r_des) - c.kdr * rd
@@ -216,25 +222,68 @@ class _KapitzaBase(BatchController):
     literal: bool = False
 
     def __init__(self, cfg: AcrobotConfig) -> None:
-        self.law = KapitzaLaw.build(cfg.controller_model, cfg.controller.kapitza, literal=self.literal)
+        from acrobot_hil.control.posture import resolved_gains  # posture builds laws through this module
+
+        # kapitza leaves the model's Coulomb friction out (control.linearise.without_coulomb says why); the
+        # literal law keeps the model as given.
+        model = cfg.controller_model if self.literal else without_coulomb(cfg.controller_model)
+        gains = cfg.controller.kapitza if self.literal else resolved_gains(model, cfg.controller.kapitza)
+        self.gains = gains  # as resolved: the derived posture gains are readable here
+        self.law = KapitzaLaw.build(model, gains, literal=self.literal)
         self._c = _fast_constants(self.law)
+        self._ki = self._c.pki
+        self._ilim = gains.posture.integral_limit
         self.last_virtual: VirtualInputs | None = None
+        self.integral: Any = 0.0  # ∫θ_a dt (rad·s): a float for ``torque``, an array per case for ``torque_batch``
+        self._t_last: float | None = None
+
+    def _dt(self, t: float) -> float:
+        dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+        self._t_last = t
+        return dt
 
     def torque(self, state: JointState, t: float) -> float:
-        tau, self.last_virtual = kapitza_torque(self._c, state[0], state[1], state[2], state[3])
+        z = float(self.integral) if isinstance(self.integral, float) else 0.0
+        tau, self.last_virtual = kapitza_torque(self._c, state[0], state[1], state[2], state[3], z)
+        if self._ki:
+            # Conditional integration (anti-windup): frozen while the posture clamp is active.
+            c = self._c
+            ta = _wrap(state[1])
+            d = c.pka * ta + c.pda * state[3] + c.pkp * _wrap(state[0]) + c.pdp * state[2] + c.pki * z
+            if abs(d) < c.plim:
+                z = min(self._ilim, max(-self._ilim, z + ta * self._dt(t)))
+            else:
+                self._dt(t)
+            self.integral = z
         return tau
 
     def torque_batch(self, state: JointState, t: float) -> np.ndarray:
-        return np.asarray(terms(self.law, state[0], state[1], state[2], state[3]).tau_a, dtype=float)
+        tp = np.asarray(state[0], dtype=float)
+        z = self.integral if isinstance(self.integral, np.ndarray) and self.integral.shape == tp.shape else None
+        if z is None:
+            z = np.zeros_like(tp)
+        tm = terms(self.law, state[0], state[1], state[2], state[3], z)
+        if self._ki:
+            c = self._c
+            ta = wrap_array(state[1])
+            d = c.pka * ta + c.pda * np.asarray(state[3]) + c.pkp * wrap_array(tp) + c.pdp * np.asarray(state[2])
+            d = d + c.pki * z
+            dt = self._dt(t)
+            z = np.where(np.abs(d) < c.plim, np.clip(z + ta * dt, -self._ilim, self._ilim), z)
+            self.integral = z
+        return np.asarray(tm.tau_a, dtype=float)
 
     def virtual_inputs(self, state: JointState | None = None) -> VirtualInputs | None:
         """θ_s, r_s, θ̇_s, ṙ_s, T_s, R_s at ``state``; without one, those of the last ``torque`` call."""
         if state is None:
             return self.last_virtual
-        return kapitza_torque(self._c, state[0], state[1], state[2], state[3])[1]
+        z = float(self.integral) if isinstance(self.integral, float) else 0.0
+        return kapitza_torque(self._c, state[0], state[1], state[2], state[3], z)[1]
 
     def reset(self) -> None:
         self.last_virtual = None
+        self.integral = 0.0
+        self._t_last = None
 
 
 class KapitzaLiteralController(_KapitzaBase):

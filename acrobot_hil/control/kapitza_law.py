@@ -41,6 +41,7 @@ class KapitzaLaw:
     posture_d_a: float
     posture_k_p: float
     posture_d_p: float
+    posture_k_i: float  # on ∫θ_a dt, the integrator state the controller keeps
     posture_limit: float
 
     @classmethod
@@ -62,10 +63,12 @@ class KapitzaLaw:
             coriolis_factor=2.0 if not literal and gains.coriolis_term == "physical" else 1.0,
             centripetal_sign=-1.0 if not literal and gains.centripetal_sign == "physical" else 1.0,
             full_virtual_force=not literal and gains.virtual_force == "full",
-            posture_k_a=0.0 if literal else p.k_a,
-            posture_d_a=0.0 if literal else p.d_a,
-            posture_k_p=0.0 if literal else p.k_p,
-            posture_d_p=0.0 if literal else p.d_p,
+            # An unset gain is 0 here: ``control.posture`` resolves the derived ones before the law is built.
+            posture_k_a=0.0 if literal else p.k_a or 0.0,
+            posture_d_a=0.0 if literal else p.d_a or 0.0,
+            posture_k_p=0.0 if literal else p.k_p or 0.0,
+            posture_d_p=0.0 if literal else p.d_p or 0.0,
+            posture_k_i=0.0 if literal else p.k_i or 0.0,
             posture_limit=p.limit,
         )
 
@@ -100,7 +103,8 @@ class KapitzaTerms(NamedTuple):
     tau_a: Arr  # eq. 26
 
 
-def terms(law: KapitzaLaw, theta_p: Arr, theta_a: Arr, omega_p: Arr, omega_a: Arr) -> KapitzaTerms:
+def terms(law: KapitzaLaw, theta_p: Arr, theta_a: Arr, omega_p: Arr, omega_a: Arr, integral: Arr = 0.0) -> KapitzaTerms:
+    """Every term at the given states; ``integral`` is ∫θ_a dt (rad·s) of the posture loop's integrator."""
     m = law.model
     ms = m.total_mass
     tp, ta, wp, wa = (np.asarray(v, dtype=float) for v in (theta_p, theta_a, omega_p, omega_a))
@@ -161,7 +165,7 @@ def terms(law: KapitzaLaw, theta_p: Arr, theta_a: Arr, omega_p: Arr, omega_a: Ar
     # Eqs 27–28 (θ_sdes gets the optional posture term).
     # Wrapped so that a full turn of either joint does not change the posture command.
     posture = law.posture_k_a * wrap_array(ta) + law.posture_d_a * wa + law.posture_k_p * wrap_array(tp)
-    posture = posture + law.posture_d_p * wp
+    posture = posture + law.posture_d_p * wp + law.posture_k_i * np.asarray(integral, dtype=float)
     theta_sdes = law.theta_des + np.clip(posture, -law.posture_limit, law.posture_limit)
     T_s = -law.k_p_theta * (theta_s - theta_sdes) - law.k_d_theta * omega_s
     R_s = -law.k_p_r * (r_s - law.r_des) - law.k_d_r * r_dot

@@ -6,9 +6,22 @@ from collections.abc import Callable
 
 import numpy as np
 
+from acrobot_hil.config.models import PlantParams
 from acrobot_hil.dynamics import AcrobotModel, accelerations
 
 _STEP = 1e-6  # central-difference step: truncation ~1e-12, round-off ~1e-10 relative
+
+
+def without_coulomb(p: PlantParams) -> PlantParams:
+    """``p`` with its Coulomb friction removed (viscous kept).
+
+    What a controller or estimator built on an identified model uses: a Coulomb term sign(θ̇)·c is
+    discontinuous at rest, so compensating it from an estimated or differenced rate turns every sign flip
+    of the rate's noise into a torque step of 2c (measured: with the identified Coulomb friction of a
+    hidden plant in the model, kapitza fell from Fig. 3; without it, it converged). The estimator's
+    disturbance states absorb the friction instead; linear analysis has no slope for it at rest either."""
+    fr = p.friction.model_copy(update={"coulomb_p": 0.0, "coulomb_a": 0.0})
+    return p.model_copy(update={"friction": fr})
 
 
 def jacobians(

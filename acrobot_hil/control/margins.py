@@ -31,6 +31,7 @@ from scipy.optimize import minimize
 
 from acrobot_hil.config.models import AcrobotConfig, PlantParams
 from acrobot_hil.control.batch import BatchController
+from acrobot_hil.control.kapitza import KapitzaController
 from acrobot_hil.control.linearise import upright_linearisation
 from acrobot_hil.control.lqr_integral import LqrIntegralController
 from acrobot_hil.control.registry import make_controller
@@ -115,7 +116,8 @@ def linear_law(controller: BatchController) -> LinearLaw:
     """The controller's linearisation at the upright.
 
     Static laws are differentiated numerically through their own ``torque`` (so what is analysed is what runs);
-    lqr-integral is its 5-state gain with the integrator ż = θ_p; anything with its own dynamics otherwise
+    lqr-integral is its 5-state gain with the integrator ż = θ_p; kapitza with posture integral action
+    (``posture.q_integral`` > 0) gets its integrator ż = θ_a; anything with its own dynamics otherwise
     (the MPC's plan and observer) is not linear time-invariant: ``NotLinearError``.
     """
     if isinstance(controller, LqrIntegralController):
@@ -125,6 +127,7 @@ def linear_law(controller: BatchController) -> LinearLaw:
         )
     if controller.name in NOT_LINEAR:
         raise NotLinearError(NOT_LINEAR[controller.name])
+    integrator = isinstance(controller, KapitzaController) and bool(controller.law.posture_k_i)
     D = np.zeros((1, 4))
     for i in range(4):
         e = np.zeros(4)
@@ -135,6 +138,17 @@ def linear_law(controller: BatchController) -> LinearLaw:
         down = controller.torque(JointState(*(-e)), 0.0)
         D[0, i] = (up - down) / (2.0 * _FD_STEP)
     controller.reset()
+    if integrator:
+        # kapitza with posture integral action: ż = θ_a, and τ_a's slope in z through its own ``integral``.
+        assert isinstance(controller, KapitzaController)
+        slope = []
+        for sign in (1.0, -1.0):
+            controller.reset()
+            controller.integral = sign * _FD_STEP
+            slope.append(controller.torque(JointState(0.0, 0.0, 0.0, 0.0), 0.0))
+        controller.reset()
+        c_z = (slope[0] - slope[1]) / (2.0 * _FD_STEP)
+        return LinearLaw(A=np.zeros((1, 1)), B=np.array([[0.0, 1.0, 0.0, 0.0]]), C=np.array([[c_z]]), D=D)
     return LinearLaw(A=np.zeros((0, 0)), B=np.zeros((0, 4)), C=np.zeros((1, 0)), D=D)
 
 

@@ -11,6 +11,7 @@ from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.control.lqr_integral import LqrIntegralController
 from acrobot_hil.control.pfl import PflController
 from acrobot_hil.control.zero import ZeroController
+from acrobot_hil.controller_names import CONTROLLER_NAMES
 
 
 def _mpc(cfg: AcrobotConfig) -> BatchController:
@@ -39,6 +40,10 @@ CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
     "sysid": _sysid,
 }
 CONTROLLER_KINDS: tuple[str, ...] = tuple(CONTROLLERS)
+# The names are kept once, in acrobot_hil.controller_names (the config's Literal, the CLI's help):
+# a controller registered here but not there, or listed there but not built here, fails at import.
+if CONTROLLER_KINDS != CONTROLLER_NAMES:
+    raise ImportError(f"registry builds {CONTROLLER_KINDS}, acrobot_hil.controller_names lists {CONTROLLER_NAMES}")
 
 
 def make_controller(kind: str, cfg: AcrobotConfig, *, period: float | None = None) -> BatchController:

@@ -1,4 +1,4 @@
-"""The posture-loop tuning of ``kapitza`` and the upright spectra the README quotes, computed.
+"""The two-gain posture-loop tuning of ``kapitza`` and the upright spectra the docs quote, computed.
 
     .venv/bin/python -m acrobot_hil.control.tuning [--config configs/paper.yaml] [--json]
 
@@ -11,7 +11,8 @@ matter.
   double zero (a Jordan block: neither posture nor angular momentum about the base is
   regulated), which central differences with step h resolve only as a pair ±O(h) (about ±2e-5
   at the default 1e-6 step); it is a zero, not a slow unstable mode.
-* :func:`tune_posture`: the θ_a/θ̇_a gains of ``kapitza``'s posture loop that minimise the
+* :func:`tune_posture`: the θ_a/θ̇_a-only posture loop (the one ``kapitza`` shipped with before its four
+  gains were derived from the model by :mod:`acrobot_hil.control.posture`) that minimises the
   spectral abscissa (the largest closed-loop real part), by Nelder-Mead from a fixed start and
   a fixed initial simplex, so every run gives the same numbers. The spectral abscissa is not
   smooth at its minimum (three real parts coincide there), which a derivative-free simplex
@@ -36,7 +37,6 @@ import scipy.linalg
 from scipy.optimize import minimize
 
 from acrobot_hil.config import AcrobotConfig, load_config
-from acrobot_hil.config.models import PostureLoop
 from acrobot_hil.control.kapitza import KapitzaController, KapitzaLiteralController
 from acrobot_hil.control.linearise import jacobians, plant_vector_field, upright_linearisation
 from acrobot_hil.dynamics import AcrobotModel, JointState
@@ -149,15 +149,22 @@ def summary(cfg: AcrobotConfig) -> dict[str, Any]:
         return [[float(z.real), float(z.imag)] for z in e]
 
     opt = tune_posture(cfg)
-    default = cfg.controller.kapitza.posture
-    at_default = posture_eigenvalues(cfg, default.k_a, default.d_a)
+    # The posture loop ``kapitza`` runs with for this config: derived from the model unless set (control.posture).
+    resolved = KapitzaController(cfg).gains.posture
+    at_config = _sorted(np.linalg.eigvals(closed_loop_matrix(cfg, literal=False)))
     return {
         "literal_eigenvalues": eig_list(literal_law_eigenvalues(cfg)),
         "optimum": {"k_a": opt.k_a, "d_a": opt.d_a, "abscissa": opt.abscissa, "evaluations": opt.evaluations},
         "optimum_eigenvalues": eig_list(opt.eigenvalues),
-        "config_gains": {"k_a": default.k_a, "d_a": default.d_a, "abscissa": float(np.max(at_default.real))},
-        "config_eigenvalues": eig_list(at_default),
-        "default_gains": {"k_a": PostureLoop().k_a, "d_a": PostureLoop().d_a},
+        "config_gains": {
+            "k_p": resolved.k_p,
+            "k_a": resolved.k_a,
+            "d_p": resolved.d_p,
+            "d_a": resolved.d_a,
+            "derived": cfg.controller.kapitza.posture.derived,
+            "abscissa": float(np.max(at_config.real)),
+        },
+        "config_eigenvalues": eig_list(at_config),
         "mode_coupling": [vars(m) for m in weak_mode_coupling(cfg)],
     }
 
@@ -195,8 +202,10 @@ def main(argv: list[str] | None = None) -> int:
         f"posture optimum: k_a = {o['k_a']:.5f}, d_a = {o['d_a']:.5f} s, spectral abscissa {o['abscissa']:.4f} 1/s "
         f"({o['evaluations']} evaluations); eigenvalues {_fmt_eig(out['optimum_eigenvalues'])}"
     )
+    how = "derived from the model (LQR-matched)" if c["derived"] else "as configured"
     print(
-        f"config gains k_a = {c['k_a']:g}, d_a = {c['d_a']:g} s: spectral abscissa {c['abscissa']:.4f} 1/s; "
+        f"config posture gains ({how}): k_p = {c['k_p']:.4g}, k_a = {c['k_a']:.4g}, d_p = {c['d_p']:.4g} s, "
+        f"d_a = {c['d_a']:.4g} s: spectral abscissa {c['abscissa']:.4f} 1/s; "
         f"eigenvalues {_fmt_eig(out['config_eigenvalues'])}"
     )
     for m in out["mode_coupling"]:

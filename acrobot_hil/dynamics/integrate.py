@@ -17,17 +17,20 @@ def rk4_step(
     fx: Num = 0.0,
     fy: Num = 0.0,
     xp: ModuleType = math,
+    *,
+    tau_p: Num = 0.0,
 ) -> JointState:
-    """Advance one step of ``dt`` seconds with τ_a and the tip force held constant (zero-order hold)."""
+    """Advance one step of ``dt`` seconds with τ_a, the tip force and an external passive-joint torque
+    ``tau_p`` held constant (zero-order hold). Friction and rotor inertia come with the model ``m``."""
     tp, ta, wp, wa = s
-    a1p, a1a = accelerations(m, tp, ta, wp, wa, tau_a, fx, fy, xp)
+    a1p, a1a = accelerations(m, tp, ta, wp, wa, tau_a, fx, fy, xp, tau_p=tau_p)
     h = 0.5 * dt
     w2p, w2a = wp + h * a1p, wa + h * a1a
-    a2p, a2a = accelerations(m, tp + h * wp, ta + h * wa, w2p, w2a, tau_a, fx, fy, xp)
+    a2p, a2a = accelerations(m, tp + h * wp, ta + h * wa, w2p, w2a, tau_a, fx, fy, xp, tau_p=tau_p)
     w3p, w3a = wp + h * a2p, wa + h * a2a
-    a3p, a3a = accelerations(m, tp + h * w2p, ta + h * w2a, w3p, w3a, tau_a, fx, fy, xp)
+    a3p, a3a = accelerations(m, tp + h * w2p, ta + h * w2a, w3p, w3a, tau_a, fx, fy, xp, tau_p=tau_p)
     w4p, w4a = wp + dt * a3p, wa + dt * a3a
-    a4p, a4a = accelerations(m, tp + dt * w3p, ta + dt * w3a, w4p, w4a, tau_a, fx, fy, xp)
+    a4p, a4a = accelerations(m, tp + dt * w3p, ta + dt * w3a, w4p, w4a, tau_a, fx, fy, xp, tau_p=tau_p)
     k = dt / 6.0
     return JointState(
         tp + k * (wp + 2.0 * w2p + 2.0 * w3p + w4p),

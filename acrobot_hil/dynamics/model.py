@@ -89,7 +89,10 @@ class AcrobotModel:
 
     @property
     def has_friction(self) -> bool:
-        return bool(self.viscous_p or self.viscous_a or self.coulomb_p or self.coulomb_a)
+        # A batch may carry friction per case (arrays, ``dataclasses.replace``): then it is computed.
+        return not all(
+            isinstance(v, float) and v == 0.0 for v in (self.viscous_p, self.viscous_a, self.coulomb_p, self.coulomb_a)
+        )
 
 
 class MassMatrix(NamedTuple):
@@ -152,12 +155,17 @@ def accelerations(
     fx: Num = 0.0,
     fy: Num = 0.0,
     xp: ModuleType = math,
+    *,
+    tau_p: Num = 0.0,
 ) -> tuple[Num, Num]:
-    """Joint accelerations (θ̈_p, θ̈_a) in rad/s² under active torque τ_a and a tip force."""
+    """Joint accelerations (θ̈_p, θ̈_a) in rad/s² under active torque τ_a, a tip force and an external
+    torque ``tau_p`` on the passive joint (the batch sweeps' random pulses; 0 on a rig)."""
     mm = mass_matrix(m, theta_a, xp)
     b = bias(m, theta_p, theta_a, omega_p, omega_a, xp)
     r_p = -b.b_p
     r_a = tau_a - b.b_a
+    if not (isinstance(tau_p, float) and tau_p == 0.0):
+        r_p = r_p + tau_p
     if m.has_friction:
         f_p, f_a = friction_torques(m, omega_p, omega_a, xp)
         r_p = r_p - f_p

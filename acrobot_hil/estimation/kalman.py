@@ -89,18 +89,33 @@ def process_noise(F_cont: Matrix, qc: Matrix, dt: float) -> Matrix:
     return np.asarray(Fd @ phi[:n, n:])
 
 
-def steady_gain(m: AcrobotModel, s: EstimatorSettings, dt: float, quantum: float) -> Matrix:
-    """The 6×2 Kalman gain of the upright linearisation (filter form: correct after predict)."""
+def steady_gain(m: AcrobotModel, s: EstimatorSettings, dt: float, quantum: float | tuple[float, float]) -> Matrix:
+    """The 6×2 Kalman gain of the upright linearisation (filter form: correct after predict).
+
+    ``quantum``: the angle step (rad) of the sensors, one for both joints or (θ_p's, θ_a's)."""
     F, _ = linearisation(m, dt)
     F_cont = np.asarray(np.real(_logm_or_diff(F, dt)))
     qc = np.diag([0.0, 0.0, s.accel_noise**2, s.accel_noise**2, s.disturbance_walk**2, s.disturbance_walk**2])
     Q = process_noise(F_cont, qc, dt) + 1e-18 * np.eye(6)
-    r = s.angle_noise**2 + (quantum**2 / 12.0 if quantum else 0.0)
-    R = np.diag([max(r, 1e-16)] * 2)
+    q_p, q_a = quantum if isinstance(quantum, tuple) else (quantum, quantum)
+    R = np.diag([max(s.angle_noise**2 + q * q / 12.0, 1e-16) for q in (q_p, q_a)])
     H = np.zeros((2, 6))
     H[0, 0] = H[1, 1] = 1.0
-    P = solve_discrete_are(F.T, H.T, Q, R)  # a-priori covariance
-    return np.asarray(P @ H.T @ np.linalg.inv(H @ P @ H.T + R))
+    Q = 0.5 * (Q + Q.T)  # Van Loan's product is symmetric only to rounding; the Riccati solver checks it exactly
+    try:
+        P = solve_discrete_are(F.T, H.T, Q, R)  # a-priori covariance
+        K = np.asarray(P @ H.T @ np.linalg.inv(H @ P @ H.T + R))
+    except (ValueError, np.linalg.LinAlgError) as err:
+        raise ValueError(
+            f"estimator: no steady Kalman gain for accel_noise={s.accel_noise:g}, "
+            f"disturbance_walk={s.disturbance_walk:g} ({str(err).splitlines()[0]})"
+        ) from None
+    if not np.all(np.isfinite(K)):
+        raise ValueError(
+            f"estimator: the Kalman gain for accel_noise={s.accel_noise:g}, "
+            f"disturbance_walk={s.disturbance_walk:g} is not finite"
+        )
+    return K
 
 
 def _logm_or_diff(F: Matrix, dt: float) -> Matrix:
@@ -125,11 +140,15 @@ class KalmanEstimator:
 
     name = "kalman"
 
-    def __init__(self, model: PlantParams, s: EstimatorSettings, dt: float, counts_per_rev: int | None) -> None:
+    def __init__(
+        self, model: PlantParams, s: EstimatorSettings, dt: float, counts_per_rev: int | tuple[int, int] | None
+    ) -> None:
+        """``counts_per_rev``: the angle sensors' resolution, one for both joints or (θ_p's, θ_a's); None = exact."""
         self.settings = s
         self.model = AcrobotModel.from_params(model)
         self.dt = dt
-        quantum = _TWO_PI / counts_per_rev if counts_per_rev else 0.0
+        counts = counts_per_rev if isinstance(counts_per_rev, tuple) else (counts_per_rev, counts_per_rev)
+        quantum = (_TWO_PI / counts[0] if counts[0] else 0.0, _TWO_PI / counts[1] if counts[1] else 0.0)
         self.gain = steady_gain(self.model, s, dt, quantum)
         self._L = tuple(tuple(float(v) for v in row) for row in self.gain)
         self._x: tuple[Num, ...] | None = None
@@ -143,7 +162,8 @@ class KalmanEstimator:
 
     def step(self, theta_p: Num, theta_a: Num, tau_prev: Num) -> Estimate:
         """Predict over one period with the torque held since the last step, then correct with the angles."""
-        if self._x is None:
+        if self._x is None or np.shape(self._x[0]) != np.shape(theta_p):
+            # First call, or a batch of another shape (a new sweep): start at the measured angles, at rest.
             z = 0.0 * theta_p
             self._x = (theta_p, theta_a, z, z, z, z)
             return Estimate(*self._x)

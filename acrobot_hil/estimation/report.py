@@ -13,7 +13,10 @@ def estimate_sources(controller: Controller) -> tuple[EstimatedController | None
     MPC's ``last_disturbance``), behind the stage or not."""
     kalman = controller if isinstance(controller, EstimatedController) else None
     law: Any = kalman.inner if kalman is not None else controller
-    return kalman, (law if hasattr(law, "last_disturbance") else None)
+    # Only while the law's own observer is what it plans with: behind the stage the MPC reads the filter's d̂,
+    # which the Kalman message already carries (``disturbance_source``: estimator/observer/none).
+    own = hasattr(law, "last_disturbance") and getattr(law, "disturbance_source", "observer") == "observer"
+    return kalman, (law if own else None)
 
 
 def has_estimates(controller: Controller) -> bool:

@@ -14,6 +14,7 @@ import numpy as np
 
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.batch import BatchController
+from acrobot_hil.control.linearise import without_coulomb
 from acrobot_hil.dynamics.state import JointState
 from acrobot_hil.estimation.kalman import Estimate, KalmanEstimator
 
@@ -29,9 +30,27 @@ class EstimatedController(BatchController):
         self.limit = cfg.limits.torque
         # The filter's step is the period it is called at: the bus loop's when run over the bus.
         dt = period if period is not None else 1.0 / cfg.sim.control_rate
-        self.estimator = KalmanEstimator(cfg.controller_model, s, dt, cfg.sim.encoder_counts_per_rev)
+        # The filter's model leaves Coulomb friction out: its disturbance states absorb it (a sign(θ̇) term in
+        # the prediction would switch on the estimate's own noise; control.linearise.without_coulomb).
+        self.estimator = KalmanEstimator(without_coulomb(cfg.controller_model), s, dt, sensor_counts(cfg))
+        # A law with a disturbance model of its own (the MPC) reads this filter's d̂ instead of estimating it twice.
+        bind = getattr(inner, "bind_estimator", None)
+        if callable(bind):
+            bind(self.estimator)
         self._u: Any = 0.0
         self.last_estimate: Estimate | None = None
+
+    def close(self) -> None:
+        """Close the wrapped law (the MPC's background solver thread) where it has a ``close``."""
+        close = getattr(self.inner, "close", None)
+        if callable(close):
+            close()
+
+    @property
+    def stats(self) -> Any:
+        """The wrapped law's solver bookkeeping (the MPC's ``MpcStats``), None if it keeps none: the run summary
+        reads it from whatever controller the loop runs."""
+        return getattr(self.inner, "stats", None)
 
     def reset(self) -> None:
         self.inner.reset()
@@ -63,9 +82,18 @@ class EstimatedController(BatchController):
         return u
 
 
+def sensor_counts(cfg: AcrobotConfig) -> int | tuple[int, int]:
+    """The angle resolution the filter's measurement noise is sized for: ``sim.encoder_counts_per_rev`` where
+    set (both joints), else the bus's sensors, θ_p from the encoder and θ_a from the drive. Every driver
+    quantises (the realistic twin, the bus), so "exact angles" is never the right assumption."""
+    if cfg.sim.encoder_counts_per_rev:
+        return cfg.sim.encoder_counts_per_rev
+    return cfg.bus.encoder_counts_per_rev, cfg.bus.drive_counts_per_rev
+
+
 def with_estimator(controller: BatchController, cfg: AcrobotConfig, period: float | None = None) -> BatchController:
     """``controller`` behind the configured estimator (``estimator.kind: none`` returns it unchanged)."""
     return controller if cfg.estimator.kind == "none" else EstimatedController(controller, cfg, period)
 
 
-__all__ = ["EstimatedController", "with_estimator"]
+__all__ = ["EstimatedController", "sensor_counts", "with_estimator"]

@@ -1,31 +1,30 @@
-"""The run's topics, live, over the Foxglove WebSocket protocol (``foxglove-sdk``).
+"""The run's topics, live, over the Foxglove WebSocket protocol (``foxglove-sdk``), served from the recorder's
+writer process.
 
-Off the control thread: the loop's record sink (``publish``) only appends a reference to a bounded deque and
-counts a drop when it is full, so a slow or absent client can never hold a cycle. A publisher thread drains the
-deque, encodes each record exactly as the recorder does (``mcapfile.encode``: the live payload is the logged
-payload, byte for byte) and hands it to the SDK, which owns the sockets and its own per-client backlog. A record
-on a topic nobody is subscribed to is discarded before it is encoded: serving no one costs no JSON.
+The control process pays nothing for the view: with ``--live`` the loop's record sink is the recorder's own
+``log`` (copy into the shared-memory ring, O(1), never waits, counts a drop when full), exactly as without it.
+The writer process (``recorder.writerproc``) already takes every record out of the ring and encodes it as JSON
+for the MCAP file; with ``--live`` it hands those very bytes to a ``LiveServer`` it runs itself, so the live
+payload is the logged payload, byte for byte, with the same log time. The SDK (its sockets, its Rust threads,
+its per-client backlog that drops for a slow client) lives in that process, at the writer's low priority: a
+slow, stalled or absent client can cost the log's writer a little CPU, never a cycle of the loop, and neither
+the SDK nor the JSON encoding ever takes the control process's GIL.
 
-Each channel is advertised with the log's own schema (name, ``jsonschema`` encoding, the same bytes), and each
-message carries the log time the recorder gives it (run start + t), so a client sees what the MCAP will hold.
+Each channel is advertised with the log's own schema (name, ``jsonschema`` encoding, the same bytes). A record
+on a topic nobody is subscribed to is counted and not handed to the SDK.
 """
 
 from __future__ import annotations
 
 import ipaddress
 import threading
-import time
-from collections import deque
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from acrobot_hil.recorder import topics
-from acrobot_hil.recorder.mcapfile import encode
 
 DEFAULT_HOST = "127.0.0.1"  # loopback unless an address is given: a live view is not a public service
 DEFAULT_PORT = 8765  # the Foxglove WebSocket default
-DEFAULT_CAPACITY = 16384  # records; at 1 kHz with CAN frames logged (~13 records a cycle) about 1 s of backlog
 
 
 class LiveError(Exception):
@@ -80,32 +79,27 @@ def parse_address(text: str) -> LiveAddress:
 
 @dataclass(frozen=True, slots=True)
 class LiveStats:
-    queued: int  # records the loop handed over
-    published: int  # records sent to the SDK (at least one client subscribed to the topic)
-    unsubscribed: int  # records discarded because no client was subscribed to their topic
-    dropped: int  # records refused because the deque was full (the publisher fell behind)
-    encode_errors: int
+    queued: int  # records the writer process offered to the view (every record it took out of the ring)
+    published: int  # records handed to the SDK (at least one client subscribed to the topic)
+    unsubscribed: int  # records not handed over because no client was subscribed to their topic
+    dropped: int  # records the loop's sink refused (the recorder's ring was full): lost to the log and the view
+    encode_errors: int  # records the SDK refused (a closing server); the log has them
 
 
 class LiveServer:
-    """A Foxglove WebSocket server for ``channels`` (``topics.channel_table(...)``); ``publish`` never blocks."""
+    """A Foxglove WebSocket server for ``channels`` (``topics.channel_table(...)``), fed already-encoded records.
 
-    def __init__(
-        self,
-        address: LiveAddress,
-        channels: topics.ChannelTable,
-        start_ns: int,
-        capacity: int = DEFAULT_CAPACITY,
-        name: str = "acrobot-hil",
-    ) -> None:
+    Runs in whichever process makes it: the recorder's writer process in a run, any process in a test. The
+    constructor binds (raises ``LiveError`` with a one-line reason); ``log`` hands over one record's JSON bytes.
+    """
+
+    def __init__(self, address: LiveAddress, channels: topics.ChannelTable, name: str = "acrobot-hil") -> None:
         try:
-            import foxglove  # loaded only with --live: a run without it never pays for the SDK
+            import foxglove  # loaded only with --live, and only where the server runs (never the control process)
         except ImportError as err:
             raise LiveError(f"--live needs the foxglove-sdk package ({err})") from None
 
         self.address = address
-        self._start_ns = start_ns
-        self._capacity = capacity
         self._ctx = foxglove.Context()
         try:
             self._server = foxglove.start_server(name=name, host=address.host, port=address.port, context=self._ctx)
@@ -113,97 +107,69 @@ class LiveServer:
             raise LiveError(f"--live: cannot serve on {address.url()}: {err}") from None
         self.port: int = self._server.port
         self.url = address.url(self.port)
-        self._channels: dict[str, Any] = {}
+        by_topic: dict[str, Any] = {}
         for topic, schema_name, schema in channels:
-            self._channels[topic] = foxglove.Channel(
+            by_topic[topic] = foxglove.Channel(
                 topic,
                 schema=foxglove.Schema(name=schema_name, encoding="jsonschema", data=schema),
                 message_encoding="json",
                 context=self._ctx,
             )
-        self._queue: deque[tuple[str, float, Mapping[str, Any]]] = deque()
-        # Drops are counted under a lock (the loop and the emulator thread both publish); only the rare full
-        # case takes it. What was queued is derived on the publisher side, so the common case counts nothing.
-        self._drop_lock = threading.Lock()
-        self._dropped = 0
-        self._published = 0
-        self._unsubscribed = 0
-        self._encode_errors = 0
-        self._stopping = False
-        self._wake = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="live-publisher", daemon=True)
-        self._thread.start()
+        self._channels = by_topic
+        # By the ring's channel index (position in topics.ALL_TOPICS), the writer's own key: no lookup by name.
+        self._by_index: list[Any] = [by_topic.get(t) for t in topics.ALL_TOPICS]
+        self.queued = 0
+        self.published = 0
+        self.unsubscribed = 0
+        self.errors = 0
+        self._closed = False
 
-    # -- producer side (the control loop, the emulator thread) ------------------------------------------------
-
-    def publish(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
-        """Hand one record over (kept by reference, as the recorder keeps it); never blocks, never raises."""
-        if self._stopping or len(self._queue) >= self._capacity:
-            with self._drop_lock:
-                self._dropped += 1
+    def log_index(self, index: int, log_time: int, data: bytes) -> None:
+        """One record (ring channel ``index``, log time in ns, JSON bytes); never raises, never waits on a client."""
+        self.queued += 1
+        channel = self._by_index[index] if 0 <= index < len(self._by_index) else None
+        if channel is None or not channel.has_sinks():
+            self.unsubscribed += 1
             return
-        self._queue.append((topic, t, msg))
+        try:
+            channel.log(data, log_time=log_time)
+        except Exception:  # a closing server: the view loses the message, the log does not
+            self.errors += 1
+            return
+        self.published += 1
 
-    # -- publisher thread -----------------------------------------------------------------------------------
+    def log(self, topic: str, log_time: int, data: bytes) -> None:
+        """``log_index`` by topic name (tests, tools); an undeclared topic counts as not subscribed."""
+        try:
+            index = topics.ALL_TOPICS.index(topic)
+        except ValueError:
+            index = -1
+        self.log_index(index, log_time, data)
 
-    def _run(self) -> None:
-        while True:
-            n = self._drain(256)
-            if n == 0:
-                if self._stopping:
-                    return
-                self._wake.wait(0.005)
-            else:
-                # A real sleep between batches: it lets a control loop that waits for the GIL have it now.
-                time.sleep(0.0002)
+    def counts(self) -> dict[str, int]:
+        """What the view did, as plain numbers (they cross the process boundary to the parent)."""
+        return {
+            "queued": self.queued,
+            "published": self.published,
+            "unsubscribed": self.unsubscribed,
+            "encode_errors": self.errors,
+        }
 
-    def _drain(self, limit: int) -> int:
-        q, channels, start = self._queue, self._channels, self._start_ns
-        n = 0
-        while n < limit and q:
-            topic, t, msg = q.popleft()
-            n += 1
-            channel = channels.get(topic)
-            if channel is None or not channel.has_sinks():
-                self._unsubscribed += 1
-                continue
-            try:
-                data = encode(msg)
-                log_time = start + round(t * 1e9)
-            except (TypeError, ValueError, OverflowError):
-                self._encode_errors += 1
-                continue
-            try:
-                channel.log(data, log_time=max(0, log_time))
-            except Exception:  # a closing server or a client that went away: the view loses a message, no more
-                self._encode_errors += 1
-                continue
-            self._published += 1
-        return n
+    def close(self, timeout: float = 1.0) -> dict[str, int]:
+        """Close the channels and stop the server, waiting at most ``timeout`` s (idempotent); the counts.
 
-    # -- lifecycle -----------------------------------------------------------------------------------------
-
-    @property
-    def stats(self) -> LiveStats:
-        done = self._published + self._unsubscribed + self._encode_errors
-        return LiveStats(
-            queued=done + len(self._queue),
-            published=self._published,
-            unsubscribed=self._unsubscribed,
-            dropped=self._dropped,
-            encode_errors=self._encode_errors,
-        )
-
-    def close(self, timeout: float = 2.0) -> LiveStats:
-        """Stop taking records, send what is queued (bounded by ``timeout``), stop the server."""
-        if not self._stopping:
-            self._stopping = True
-            self._wake.set()
-            self._thread.join(timeout)
+        The SDK's ``stop`` closes each connection gracefully and waits for it: for a client that stopped
+        reading, until that client goes away (49 s in our test: the client's own keepalive timeout; never,
+        without one). So it runs on a daemon thread and we wait for it only so long; the writer process then
+        exits and takes the sockets down with it."""
+        if not self._closed:
+            self._closed = True
             for channel in self._channels.values():
                 channel.close()
-            self._server.stop()
-        return self.stats
+            stopper = threading.Thread(target=self._server.stop, name="live-stop", daemon=True)
+            stopper.start()
+            stopper.join(timeout)
+        return self.counts()
 
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "LiveAddress", "LiveError", "LiveServer", "LiveStats", "parse_address"]

@@ -110,7 +110,9 @@ class ProcessRecorder(Recorder):
         declare: Collection[str] | None = None,
         writer_idle: bool = True,
         writer_poll_s: float = writerproc.POLL_S,
+        live: tuple[str, int, str] | None = None,
     ) -> None:
+        """``live``: (host, port, server name) to serve the records live from the writer process (``--live``)."""
         if queue_size < 1:
             raise ValueError("queue_size must be at least 1")
         channels = topics.channel_table(declare)  # built here: the child must not import the safety package
@@ -142,7 +144,7 @@ class ProcessRecorder(Recorder):
         self._conn, child = Pipe(duplex=True)
         yaml = dump_config(config) if config is not None else None
         setup: tuple[Any, ...] = (capacity, str(self.path), metadata.to_mcap(), yaml, metadata.start_ns)
-        setup += (flush_interval, fsync, chunk_size, compression, channels, writer_idle, writer_poll_s)
+        setup += (flush_interval, fsync, chunk_size, compression, channels, writer_idle, writer_poll_s, live)
         cmd = writer_command(child.fileno(), memfd)
         self._proc: subprocess.Popen[bytes] | None = None
         reply: Any
@@ -161,11 +163,17 @@ class ProcessRecorder(Recorder):
                 reply = self._conn.recv() if self._conn.poll(start_timeout) else ("error", "did not start in time")
             except (OSError, EOFError):
                 reply = ("error", f"writer process exited during start-up (exit code {self._proc.poll()})")
+        if reply[0] == "live-error":  # the live view could not bind: its own one-line reason, no file written
+            self._abandon()
+            raise RecorderError(str(reply[1]))
         if reply[0] != "ready":
             self._abandon()
             message = str(reply[1])
             raise RecorderError(message if message.startswith(str(self.path)) else f"{self.path}: {message}")
         self.writer_pid: int = int(reply[1])
+        # With ``live``: the port the view got (port 0 asks for any free one), then its counts once closed.
+        self.live_port: int | None = reply[2] if len(reply) > 2 else None
+        self.live_counts: dict[str, int] | None = None
 
     def _abandon(self) -> None:
         if self._proc is not None:
@@ -267,6 +275,7 @@ class ProcessRecorder(Recorder):
             reply = None
         if reply is not None and reply[0] == "done":
             written, errors, error = int(reply[1]), int(reply[2]), reply[3]
+            self.live_counts = reply[4] if len(reply) > 4 else None
         elif reply is None and proc.poll() is None:
             error = f"{self.path}: writer process did not finish within {timeout} s"
         else:

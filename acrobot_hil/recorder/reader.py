@@ -164,7 +164,6 @@ class _ChunkBatch:
     offset: int  # file offset of the chunk record
     buf: bytes
     index: dict[int, np.ndarray] | None
-    first_message: int = 0  # byte offset in ``buf`` of the first message record
     located: Located | None = None  # filled by LogReader.batches(): where each channel's messages are
 
 
@@ -589,7 +588,7 @@ class LogReader:
                         if ordinal % nparts == part:
                             chunk = _parse_chunk(body)
                             buf = _decompress(chunk, self.chunk_size_limit)
-                            pending = _ChunkBatch(offset, buf, None, 0)
+                            pending = _ChunkBatch(offset, buf, None)
                         else:
                             skipped = (offset, body)
                     elif opcode == Opcode.MESSAGE_INDEX:

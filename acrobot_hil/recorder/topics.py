@@ -81,11 +81,6 @@ class TopicSpec:
     title: str
     fields: dict[str, Field]
 
-    @property
-    def optional(self) -> frozenset[str]:
-        """Fields whose key may be absent from a message."""
-        return frozenset(name for name, f in self.fields.items() if not f.required)
-
     def json_schema(self) -> dict[str, Any]:
         return {
             "$schema": "https://json-schema.org/draft/2020-12/schema",
@@ -197,6 +192,16 @@ _SPECS = (
             "wakeup_jitter": _num("Wake-up time minus the absolute deadline (s)."),
             "sync_to_rpdo": _num("Time from SYNC to the received process data (s)."),
             "deadline_miss": Field("boolean", "True if the cycle missed its deadline."),
+            "wire_bits": Field(
+                "integer",
+                "Bits on the wire of the frames the controller's transport passed this cycle (both directions), "
+                "stuff bits and 3-bit interframe spaces included (bit).",
+                required=False,
+            ),
+            "bus_load": _num(
+                "Share of the cycle the bus was busy, wire_bits / (bus.bitrate × cycle period), 1 = full; "
+                "absent without a bit rate (dimensionless)."
+            ),
         },
     ),
     TopicSpec(

@@ -33,6 +33,7 @@ from __future__ import annotations
 import os
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
@@ -66,16 +67,6 @@ class RecorderStats:
     dropped_by_topic: Mapping[str, int] = field(default_factory=dict)
     error: str | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "queued": self.queued,
-            "written": self.written,
-            "dropped": self.dropped,
-            "encode_errors": self.encode_errors,
-            "dropped_by_topic": dict(self.dropped_by_topic),
-            "error": self.error,
-        }
-
 
 class _Counters:
     __slots__ = ("dropped", "dropped_by_topic", "queued")
@@ -97,7 +88,7 @@ Backend = Literal["thread", "process"]
 DEFAULT_BACKEND: Backend = "process"  # bench/bench_logging.py: less loop jitter than the thread
 
 
-class Recorder:
+class Recorder(ABC):
     """Use ``Recorder.open(...)`` as a context manager; see the module docstring.
 
     ``open(..., backend="thread")`` gives the writer-thread recorder below;
@@ -128,19 +119,23 @@ class Recorder:
             return ProcessRecorder(Path(path), metadata, config, queue_size, declare=declare, **options)
         raise ValueError(f"unknown recorder backend {backend!r}; known: thread, process")
 
+    @abstractmethod
     def log(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:
-        raise NotImplementedError
+        """Queue one message; never blocks the caller (a full queue drops and counts)."""
 
     @property
+    @abstractmethod
     def pending(self) -> int:
-        raise NotImplementedError
+        """Records queued but not yet written."""
 
     @property
+    @abstractmethod
     def stats(self) -> RecorderStats:
-        raise NotImplementedError
+        """Counters so far (queued, written, dropped, …)."""
 
+    @abstractmethod
     def close(self, timeout: float = 30.0) -> RecorderStats:
-        raise NotImplementedError
+        """Write out what is queued, finish the file (summary, footer) and return the final counters."""
 
     def __enter__(self) -> Recorder:
         return self

@@ -51,8 +51,9 @@ def _writer_main(conn: Connection, memfd: int) -> None:
     except (EOFError, OSError):
         return
     capacity, path_str, run_metadata, config_yaml, start_ns, flush_interval, fsync, chunk_size, compression = setup[:9]
-    channels, idle, poll_s = setup[9:]
-    lower_priority(idle)
+    channels, idle, poll_s = setup[9:12]
+    live_spec = setup[12] if len(setup) > 12 else None  # (host, port, server name) with --live, else None
+    lower_priority(idle)  # first: the live view's SDK threads, started below, inherit the low priority
     path = Path(path_str)
     try:
         mem = mmap.mmap(memfd, ring.HEADER + capacity)
@@ -61,17 +62,33 @@ def _writer_main(conn: Connection, memfd: int) -> None:
         return
     os.close(memfd)
     buf = memoryview(mem)
+    live = None
+    if live_spec is not None:
+        # Bound before the log file exists: a bad address or a port in use leaves nothing behind.
+        from acrobot_hil.live.server import LiveAddress, LiveError, LiveServer
+
+        try:
+            live = LiveServer(LiveAddress(live_spec[0], live_spec[1]), channels, name=live_spec[2])
+        except LiveError as err:
+            conn.send(("live-error", str(err)))
+            return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed below
     except OSError as err:
         conn.send(("error", f"{path}: cannot open for writing: {err.strerror or err}"))
+        if live is not None:
+            live.close()
         return
     try:
         w = _Writer(conn, buf, capacity, file, path, run_metadata, config_yaml, start_ns, flush_interval, fsync)
         w.poll_s = poll_s
+        w.live = live
         w.run(chunk_size, CompressionType(compression), channels)
     finally:
+        if live is not None:
+            with contextlib.suppress(Exception):
+                live.close()
         with contextlib.suppress(Exception):
             file.close()
         buf.release()
@@ -129,6 +146,7 @@ class _Writer:
         self.error: str | None = None
         self.parent_pid = os.getppid()
         self.poll_s = POLL_S
+        self.live: Any = None  # a live.server.LiveServer with --live: fed the records' JSON as it is written
 
     def run(self, chunk_size: int, compression: CompressionType, channels: topics.ChannelTable) -> None:
         try:
@@ -142,7 +160,7 @@ class _Writer:
         except Exception as err:
             self.conn.send(("error", f"{self.path}: cannot write: {err}"))
             return
-        self.conn.send(("ready", os.getpid()))
+        self.conn.send(("ready", os.getpid(), None if self.live is None else self.live.port))
         final: Any = None
         try:
             final = self._loop()
@@ -195,6 +213,7 @@ class _Writer:
         records, tail = ring.ring_records(buf, self.cap, self.tail, head, _DRAIN)
         add = self.mcap.add_message
         start, cids = self.start_ns, self.cids
+        live = None if self.live is None else self.live.log_index
         for index, kind, t, payload in records:
             try:
                 fixed = ring.FIXED_JSON[index] if kind == ring.KIND_STRUCT else None
@@ -209,6 +228,8 @@ class _Writer:
                 continue
             add(cid, log_time, data, log_time)
             self.written += 1
+            if live is not None:
+                live(index, log_time, data)  # the logged bytes, as logged: the view costs no second encoding
             if log_time > self.last_log_time:
                 self.last_log_time = log_time
         self.tail = tail
@@ -246,7 +267,10 @@ class _Writer:
                 error = f"{self.path}: closing failed: {err}"
         with contextlib.suppress(Exception):
             self.file.close()
-        self.conn.send(("done", self.written, self.errors, error))
+        # After the last record: the view saw it all. The server is stopped after this reply (_writer_main),
+        # so a client that stopped reading can never delay the end of the run.
+        live = None if self.live is None else self.live.counts()
+        self.conn.send(("done", self.written, self.errors, error, live))
 
 
 if __name__ == "__main__":

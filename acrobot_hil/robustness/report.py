@@ -11,6 +11,24 @@ from acrobot_hil.robustness.study import StudyResult
 
 
 def markdown_table(results: Sequence[StudyResult]) -> str:
+    """Category scores (each over its levels and the shared nominal row), then the per-level table."""
+    return category_table(results) + "\n" + level_table(results)
+
+
+def level_table(results: Sequence[StudyResult]) -> str:
+    """Success fraction of every level, one column per controller (the levels are the same for all)."""
+    head = "| category | level | " + " | ".join(r.controller for r in results) + " |\n"
+    head += "|---|---:|" + "---:|" * len(results) + "\n"
+    rows = []
+    for k, lv in enumerate(results[0].levels):
+        unit = f" {lv.unit}" if lv.unit else ""
+        name = f"{lv.note} ({lv.value:.3g}{unit})" if lv.note else f"{lv.value:g}{unit}"
+        cells = " | ".join(f"{float(np.mean(r.success[k])):.2f}" for r in results)
+        rows.append(f"| {lv.category} | {name} | {cells} |\n")
+    return head + "".join(rows)
+
+
+def category_table(results: Sequence[StudyResult]) -> str:
     cats = list(results[0].category_scores())
     head = "| category | " + " | ".join(r.controller for r in results) + " |\n"
     head += "|---|" + "---:|" * len(results) + "\n"

@@ -16,7 +16,8 @@ import functools
 import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +28,10 @@ from acrobot_hil.dynamics import JointState
 from acrobot_hil.sim.batch import BatchController, BatchResult, BatchSettings, CaseParams, Outcome, simulate_batch
 
 MISMATCH = (0.75, 0.875, 1.125, 1.25)  # the nominal 1.0 level is shared with every category
+# What a careful identification leaves (issue 12 section 4: no fixed law survives ±12.5 %, the target is ±3 %).
+FINE_MISMATCH = (0.95, 0.97, 0.98, 0.99, 1.01, 1.02, 1.03, 1.05)
+ENCODER_COUNTS = 131072  # the drive's counts per revolution (bus.drive_counts_per_rev)
+ENCODER_SAMPLE_TIME = 1e-3  # s: the firmware differences positions at 1 kHz
 
 
 @dataclass(frozen=True)
@@ -36,17 +41,29 @@ class Level:
     unit: str
     model_scale: dict[str, float] = field(default_factory=dict)  # controller-model mismatch
     control_rate: float | None = None
-    case: dict[str, float] = field(default_factory=dict)  # CaseParams.uniform keyword overrides
+    case: dict[str, Any] = field(default_factory=dict)  # CaseParams.uniform keyword overrides
     friction: tuple[float, float] = (0.0, 0.0)  # (viscous, Coulomb) at both joints of the plant
+    note: str = ""  # how the per-level table names the level, when its value alone does not say
+
+
+MODEL_PARAMS = (("m_p", "mass m_p"), ("m_a", "mass m_a"), ("l_p", "length l_p"), ("l_a", "length l_a"))
 
 
 def default_levels(torque_limit: float) -> list[Level]:
+    """Every category's levels. Today's categories keep today's levels (their scores stay comparable with
+    earlier tables); the finer model levels are categories of their own ("mass m_p ±5 %", ...), and the
+    velocity from a 131072-count encoder differenced at 1 kHz is one more "velocity noise" level, valued at
+    its step size 2π/131072·1000 = 0.048 rad/s (the closed-loop core's ``DifferenceVelocity``, not a
+    Gaussian stand-in)."""
     lv: list[Level] = [Level("nominal", 1.0, "")]
-    for name, label in (("m_p", "mass m_p"), ("m_a", "mass m_a"), ("l_p", "length l_p"), ("l_a", "length l_a")):
+    for name, label in MODEL_PARAMS:
         lv += [Level(label, f, "× nominal", model_scale={name: f}) for f in MISMATCH]
+    for name, label in MODEL_PARAMS:
+        lv += [Level(f"{label} ±5 %", f, "× nominal", model_scale={name: f}) for f in FINE_MISMATCH]
     lv += [Level("viscous friction", v, "N·m·s/rad", friction=(v, 0.0)) for v in (0.05, 0.1, 0.2, 0.5)]
     lv += [Level("Coulomb friction", c, "N·m", friction=(0.0, c)) for c in (0.1, 0.25, 0.5, 1.0)]
     lv += [Level("velocity noise", s, "rad/s", case={"velocity_noise_std": s}) for s in (0.01, 0.05, 0.1, 0.2)]
+    lv += [encoder_velocity_level()]
     lv += [Level("torque noise", s, "N·m", case={"torque_noise_std": s}) for s in (1.0, 2.0, 5.0, 10.0)]
     lv += [Level("measurement delay", d, "s", case={"measurement_delay": d}) for d in (0.005, 0.01, 0.015, 0.02)]
     lv += [Level("command delay", d, "s", case={"command_delay": d}) for d in (0.005, 0.01, 0.015, 0.02)]
@@ -54,6 +71,17 @@ def default_levels(torque_limit: float) -> list[Level]:
     lv += [Level("control rate", r, "Hz", control_rate=r) for r in (100.0, 200.0, 500.0)]
     lv += [Level("torque pulses", a, "N·m", case={"pulse_amplitude": a}) for a in (2.0, 5.0, 10.0, 20.0)]
     return lv
+
+
+def encoder_velocity_level(counts: int = ENCODER_COUNTS, sample_time: float = ENCODER_SAMPLE_TIME) -> Level:
+    """Both joints read through a ``counts``-count encoder, velocity its raw difference over ``sample_time``."""
+    return Level(
+        "velocity noise",
+        2.0 * math.pi / (counts * sample_time),
+        "rad/s",
+        case={"counts_per_rev": counts, "difference_velocity": True},
+        note=f"{counts}-count encoder differenced at {1.0 / sample_time:g} Hz",
+    )
 
 
 def seeded_starts(n: int, seed: int, theta_p_max: float, theta_a_max: float) -> JointState:
@@ -141,13 +169,18 @@ def run_study(
         pulse_duration=0.1,
         pulse_window=(1.0, max(1.0, duration - 4.0)),
     )
+    if any(lv.case.get("difference_velocity") for lv in levels):
+        # The encoder level's sample time, on the plant's grid (one control period at the default 1 kHz).
+        # (A whole number of plant steps: at another control rate, the nearest one, at least one step.)
+        step = settings.step
+        settings = replace(settings, velocity_sample_time=step * max(1, round(ENCODER_SAMPLE_TIME / step)))
     s0 = seeded_starts(starts, seed, theta_p_max, theta_a_max)
     n = starts * len(levels)
     init = JointState(*(np.tile(np.asarray(v), len(levels)) for v in s0))
     parts = []
     groups: dict[tuple[tuple[tuple[str, float], ...], float | None], list[int]] = {}
     for k, lv in enumerate(levels):
-        kw: dict[str, float] = {"torque_limit": torque_limit, **lv.case}
+        kw: dict[str, Any] = {"torque_limit": torque_limit, **lv.case}
         cp = CaseParams.uniform(starts, cfg.plant, settings, **kw)
         if lv.friction != (0.0, 0.0):
             v, c = lv.friction

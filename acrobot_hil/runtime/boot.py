@@ -43,20 +43,10 @@ from acrobot_hil.canopen import (
     mapping_value,
     nmt_message,
 )
-from acrobot_hil.canopen.pdo import DataType
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.runtime.layout import BusLayout, PdoDef
 
 BOOT_EXIT_CODE = 3
-
-_KIND = {
-    DataType.UNSIGNED8: "u8",
-    DataType.INTEGER8: "i8",
-    DataType.UNSIGNED16: "u16",
-    DataType.INTEGER16: "i16",
-    DataType.UNSIGNED32: "u32",
-    DataType.INTEGER32: "i32",
-}
 
 
 class BootError(Exception):

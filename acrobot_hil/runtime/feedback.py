@@ -8,7 +8,6 @@ they go to the log only.
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -16,11 +15,9 @@ import can
 
 from acrobot_hil.canopen import TRUTH_COB_ID_BASE, decode_emcy, decode_heartbeat, emcy_name
 from acrobot_hil.canopen.cia402 import Obj
+from acrobot_hil.canopen.truth import TRUTH_PAIR, TRUTH_TAU  # the one codec, shared with the emulator
 from acrobot_hil.runtime.layout import BusLayout
 from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, SdoGuard, TpdoWatch
-
-TRUTH_PAIR = struct.Struct("<ff")  # ground-truth frames 0x7A0/0x7A1: two float32
-TRUTH_TAU = struct.Struct("<fL")
 
 # Feedback slot per mapped object: the loop reads these names.
 FEEDBACK_SLOTS = {

@@ -21,14 +21,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from acrobot_hil.bus import Transport, TransportError, open_transport
+from acrobot_hil.bus import WIRE_INTERFACE, Transport, TransportError, open_transport
 from acrobot_hil.canopen import CONTROLWORD, Command, NmtCommand, nmt_message, sync_message
 from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.config.mpc import resolve_solve
 from acrobot_hil.control import make_controller
 from acrobot_hil.control.mpc_stats import MpcStats
-from acrobot_hil.live import LiveAddress, LiveError
+from acrobot_hil.live import LiveAddress, LiveStats
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 from acrobot_hil.runtime.boot import Booter, BootError
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
@@ -36,6 +36,7 @@ from acrobot_hil.runtime.loop import CyclicLoop, LoopClock, LoopResult, run_topi
 from acrobot_hil.runtime.scheduling import RealtimeSetup, promote_threads, setup_realtime
 from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
 from acrobot_hil.runtime.status import StatusLine, table
+from acrobot_hil.safety.events import count_kinds
 
 EXIT_OK = 0
 EXIT_EXCEPTION = 1
@@ -158,7 +159,9 @@ class Service:
             layout = BusLayout.from_config(cfg.bus)
         except LayoutError as err:
             return RunOutcome(EXIT_USAGE, str(err), None)
-        interface = opts.interface or ("virtual" if opts.builtin else cfg.bus.interface)
+        # The built-in emulator's bus: wire-timed (bus.wire_time) unless there is no bit rate to time it at.
+        wire = opts.builtin and cfg.bus.wire_time and cfg.bus.bitrate is not None
+        interface = opts.interface or ((WIRE_INTERFACE if wire else "virtual") if opts.builtin else cfg.bus.interface)
         channel = opts.channel or (
             f"acrobot-hil-{os.getpid()}-{uuid.uuid4().hex[:8]}" if opts.builtin else cfg.bus.channel
         )
@@ -178,7 +181,11 @@ class Service:
                 return RunOutcome(EXIT_BOOT, str(err), None)
             stack.callback(transport.close)
             if opts.builtin:
-                emu_transport = open_transport("virtual", channel)
+                # The emulator speaks for two nodes on one bus object: its pending frames go lowest id first.
+                if wire:
+                    emu_transport = open_transport(interface, channel, cfg.bus.bitrate, tx_queue="priority")
+                else:
+                    emu_transport = open_transport("virtual", channel)
                 stack.callback(emu_transport.close)
                 factory = opts.emulator_factory or builtin_emulator
                 emulator = factory(cfg, emu_transport, lambda sample: self._truth(sample))
@@ -197,24 +204,21 @@ class Service:
                 },
             )
             declare = run_topics(cfg, controller, opts.builtin)
-            live = None
+            # --live: the recorder's writer process serves what it writes (acrobot_hil/live/server.py); the
+            # loop's sink stays recorder.log. It binds before it creates the log: a port in use leaves nothing.
+            live: dict[str, Any] = {}
             if opts.live is not None:
-                # Before the log file exists: a bad address or a port in use leaves nothing behind.
-                from acrobot_hil.live import LiveServer
-
-                try:
-                    live = LiveServer(opts.live, topics.channel_table(declare), meta.start_ns)
-                except LiveError as err:
-                    return RunOutcome(EXIT_USAGE, str(err), None)
-                stack.callback(live.close)
-                self.echo(f"live: {live.url} (Foxglove WebSocket, {len(declare)} topics)")
+                live = {"backend": "process", "live": (opts.live.host, opts.live.port, "acrobot-hil")}
             try:
-                recorder = Recorder.open(log_path, metadata=meta, config=cfg, declare=declare)
+                recorder = Recorder.open(log_path, metadata=meta, config=cfg, declare=declare, **live)
             except RecorderError as err:
                 return RunOutcome(EXIT_USAGE, str(err), None)
             stack.callback(recorder.close)
+            live_url = None if opts.live is None else opts.live.url(getattr(recorder, "live_port", None))
+            if live_url is not None:
+                self.echo(f"live: {live_url} (Foxglove WebSocket, {len(declare)} topics)")
             self._recorder = recorder
-            self._log = recorder.log if live is None else _tee(recorder.log, live.publish)
+            self._log = recorder.log
             status = StatusLine(cfg.runtime.status_rate_hz) if opts.show_status else None
             loop = CyclicLoop(
                 cfg,
@@ -235,8 +239,17 @@ class Service:
             outcome.log_path = log_path
             recorder_stats = recorder.close()
             outcome.recorder = recorder_stats
-            if live is not None:
-                outcome.live, outcome.live_url = live.close(), live.url
+            if live_url is not None:
+                # The writer's counts (none if it died before closing) plus the ring's drops (lost to both).
+                counts = getattr(recorder, "live_counts", None) or {}
+                outcome.live_url = live_url
+                outcome.live = LiveStats(
+                    queued=counts.get("queued", 0),
+                    published=counts.get("published", 0),
+                    unsubscribed=counts.get("unsubscribed", 0),
+                    dropped=recorder_stats.dropped,
+                    encode_errors=counts.get("encode_errors", 0),
+                )
             outcome.controller_stats = getattr(controller, "stats", None)
             outcome.summary = self._summary(outcome, loop, interface, channel, recorder_stats)
         return outcome
@@ -245,8 +258,8 @@ class Service:
     _log: Callable[[str, float, dict[str, Any]], None] | None = None
 
     def _truth(self, sample: Any) -> None:
-        """Emulator thread: log the plant's ground truth (the recorder's log and the live view's publish are
-        thread-safe and never block)."""
+        """Emulator thread: log the plant's ground truth (the recorder's log is thread-safe and never blocks;
+        with --live the view is fed from the recorder's writer process)."""
         log = self._log
         if log is not None:
             log(
@@ -353,6 +366,7 @@ class Service:
                 ("wake-up jitter", us(s.jitter) if not self.lockstep else "n/a (lockstep)"),
                 ("SYNC→RPDO", us(s.latency)),
                 ("last TPDO→RPDO", us(s.host) if s.host is not None else "n/a"),
+                ("bus load", _bus_load(s, cfg.bus.bitrate, cfg.bus.cycle_period)),
                 ("deadline misses", f"{s.misses}" + (f" ({s.lost} lost slots)" if s.lost else "")),
                 ("TPDOs missing", ", ".join(f"{k} {v}" for k, v in r.missing_tpdos.items())),
                 ("TPDOs late", ", ".join(f"{k} {v}" for k, v in r.late_tpdos.items())),
@@ -360,7 +374,7 @@ class Service:
                 ("torque", f"peak {r.peak_torque:.1f} N·m, clamped {r.clamped_cycles} cycles"),
                 *_solver_rows(outcome.controller_stats),
                 ("final drive state", r.final_drive_state),
-                ("safety events", ", ".join(f"{k} {v}" for k, v in sorted(_count(r.events).items())) or "none"),
+                ("safety events", ", ".join(f"{k} {v}" for k, v in sorted(count_kinds(r.events).items())) or "none"),
             ]
         if outcome.realtime is not None:
             rt = outcome.realtime
@@ -382,16 +396,15 @@ class Service:
         return rows
 
 
-def _tee(
-    first: Callable[[str, float, dict[str, Any]], None], second: Callable[[str, float, dict[str, Any]], None]
-) -> Callable[[str, float, dict[str, Any]], None]:
-    """One record sink feeding two (the log first: the record is the log's before it is the view's)."""
-
-    def log(topic: str, t: float, msg: dict[str, Any]) -> None:
-        first(topic, t, msg)
-        second(topic, t, msg)
-
-    return log
+def _bus_load(s: Any, bitrate: int | None, period: float) -> str:
+    """Bits on the wire per cycle ÷ (bitrate × period), from the frames the controller's transport passed."""
+    load, bits = s.bus_load(bitrate, period), s.wire_bits
+    if bits is None:
+        return "n/a"
+    per = f"{bits.p50:.0f} / {bits.p99:.0f} / {bits.max:.0f} bits per cycle (p50 / p99 / max)"
+    if load is None:
+        return f"n/a (no bit rate); {per}"
+    return f"p50 {load.p50:.1%}, p99 {load.p99:.1%}, max {load.max:.1%} of {bitrate:g} bit/s; {per}"
 
 
 def _solver_rows(stats: Any) -> list[tuple[str, str]]:
@@ -401,13 +414,6 @@ def _solver_rows(stats: Any) -> list[tuple[str, str]]:
     median = f", median {times[len(times) // 2] * 1e3:.1f} ms, max {stats.solve_time_max * 1e3:.1f} ms" if times else ""
     where = "background" if stats.background else "inline"
     return [("mpc solves", f"{stats.solves} ({where}), {stats.failed} failed, {stats.skipped} skipped{median}")]
-
-
-def _count(events: list[Any]) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for e in events:
-        out[e.kind] = out.get(e.kind, 0) + 1
-    return out
 
 
 def run_service(cfg: AcrobotConfig, opts: RunOptions, echo: Callable[[str], None] | None = None) -> RunOutcome:

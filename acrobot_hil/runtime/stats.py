@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,15 @@ class TimingSummary:
     misses: int  # cycles whose RPDO left after the next deadline, plus lost slots
     host: Percentiles | None = None  # s: last TPDO received → RPDO sent, cycles that got all their TPDOs
     lost: int = 0  # slots skipped after an overrun: no SYNC, no RPDO; counted in misses and jitter
+    wire_bits: Percentiles | None = None  # bits on the wire per cycle (interframe spaces included), if metered
+
+    def bus_load(self, bitrate: float | None, period: float) -> Percentiles | None:
+        """``wire_bits`` as a share of each cycle's capacity, bitrate × period (dimensionless)."""
+        w = self.wire_bits
+        if w is None or bitrate is None or math.isnan(w.p50):
+            return None
+        cap = bitrate * period
+        return Percentiles(w.p50 / cap, w.p99 / cap, w.max / cap)
 
     def lines(self) -> list[str]:
         def us(p: Percentiles) -> str:
@@ -56,6 +66,7 @@ class CycleStats:
         self._latency = np.zeros(capacity, dtype=np.int64)
         self._miss = np.zeros(capacity, dtype=np.bool_)
         self._host = np.full(capacity, -1, dtype=np.int64)
+        self._wire = np.full(capacity, -1, dtype=np.int64)  # -1: not metered (a lost slot, or no meter)
         self.n = 0
         self.misses = 0
         self.consecutive_misses = 0
@@ -72,6 +83,7 @@ class CycleStats:
         self._latency[i] = latency_ns
         self._miss[i] = miss
         self._host[i] = host_ns
+        self._wire[i] = -1
         self.n = i + 1
         if miss:
             self.misses += 1
@@ -92,6 +104,7 @@ class CycleStats:
         self._latency[i:j] = -1
         self._miss[i:j] = True
         self._host[i:j] = -1
+        self._wire[i:j] = -1
         self.n = j
         self.misses += count
         self.consecutive_misses += count
@@ -109,6 +122,16 @@ class CycleStats:
         self._latency = np.concatenate([self._latency, np.zeros(extra, dtype=np.int64)])
         self._miss = np.concatenate([self._miss, np.zeros(extra, dtype=np.bool_)])
         self._host = np.concatenate([self._host, np.full(extra, -1, dtype=np.int64)])
+        self._wire = np.concatenate([self._wire, np.full(extra, -1, dtype=np.int64)])
+
+    def record_wire(self, bits: int) -> None:
+        """Bits on the wire of the cycle ``record`` last stored (the frames its transport saw)."""
+        if self.n > 0:
+            self._wire[self.n - 1] = bits
+
+    def wire_bits(self) -> np.ndarray:
+        """Bits on the wire per cycle; -1 where none was metered."""
+        return self._wire[: self.n].copy()
 
     def jitter_s(self) -> np.ndarray:
         return self._jitter[: self.n] / 1e9
@@ -128,6 +151,8 @@ class CycleStats:
 
     def summary(self) -> TimingSummary:
         host, latency = self.host_s(), self.latency_s()
+        wire = self._wire[: self.n]
+        metered = wire[wire >= 0]
         return TimingSummary(
             self.n,
             Percentiles.of(self.jitter_s()),
@@ -135,4 +160,5 @@ class CycleStats:
             int(self.misses),
             Percentiles.of(host[~np.isnan(host)]),
             int(self.lost),
+            Percentiles.of(metered.astype(np.float64)) if metered.size else None,
         )

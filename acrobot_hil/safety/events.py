@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Literal, get_args
@@ -97,8 +97,10 @@ class SafetyLog:
         out, self.pending = self.pending, []
         return out
 
-    def counts(self) -> dict[str, int]:
-        out: dict[str, int] = {}
-        for e in self.events:
-            out[e.kind] = out.get(e.kind, 0) + 1
-        return out
+
+def count_kinds(events: Iterable[SafetyEvent]) -> dict[str, int]:
+    """How many events of each kind, in order of first appearance (the run summary's row)."""
+    out: dict[str, int] = {}
+    for e in events:
+        out[e.kind] = out.get(e.kind, 0) + 1
+    return out

@@ -2,9 +2,11 @@
 
 One numpy array per state component holds every case of a chunk; each RK4 stage
 is a handful of whole-array operations, so the Python interpreter runs once per
-time step, not once per case. The controller is sampled at the control rate
-through its ``torque_batch`` and held (zero-order hold) between samples, exactly
-as the real loop and the scalar ``rk4_step`` simulation do.
+time step, not once per case. The plant step, the sensor and the actuator are the
+closed-loop core's (``acrobot_hil.closedloop``) with ``xp=numpy``, the same
+expressions the offline simulator runs with floats. The controller is sampled at
+the control rate through its ``torque_batch`` and held (zero-order hold) between
+samples, exactly as the real loop and the scalar ``rk4_step`` simulation do.
 
 Per-case variation (torque limit, noise levels, delays, plant friction, random
 passive-joint torque pulses) lives in :class:`CaseParams`, whose arrays are sliced
@@ -27,8 +29,11 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from acrobot_hil.closedloop.actuation import Actuator
+from acrobot_hil.closedloop.core import PlantStep, Sensor, SensorSpec
+from acrobot_hil.closedloop.success import CONVERGE_ANGLE, CONVERGE_RATE, CONVERGE_WINDOW, Settling, converged
 from acrobot_hil.config.models import PlantParams, TipForce
-from acrobot_hil.dynamics import AcrobotModel, JointState, tip_force_torques
+from acrobot_hil.dynamics import AcrobotModel, JointState
 
 FloatArray = NDArray[np.float64]
 
@@ -61,14 +66,26 @@ class BatchSettings:
     disturbances: tuple[TipForce, ...] = ()
     seed: int = 0
     chunk_size: int = 1024
-    converge_angle: float = math.radians(2.0)
-    converge_rate: float = 0.1
+    converge_angle: float = CONVERGE_ANGLE
+    converge_rate: float = CONVERGE_RATE
+    converge_window: float = CONVERGE_WINDOW
     helicopter_window: float = 2.0
     pulse_count: int = 0
     pulse_duration: float = 0.1
     pulse_window: tuple[float, float] = (1.0, 5.0)
     max_rate: float = 200.0
     record_every: int = 0
+    velocity_sample_time: float | None = None  # differenced velocity (cases that ask): None = one control period
+    velocity_filter_tau: float = 0.0  # its low-pass (s); 0 = the raw difference
+
+    @property
+    def velocity_sample_steps(self) -> int:
+        t_s = 1.0 / self.control_rate if self.velocity_sample_time is None else self.velocity_sample_time
+        ratio = t_s / self.step
+        n = round(ratio)
+        if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
+            raise ValueError(f"velocity sample time {t_s} s is not a whole number of {self.step} s steps")
+        return n
 
     @property
     def steps_per_control(self) -> int:
@@ -91,13 +108,15 @@ class CaseParams:
     angle_noise_std: FloatArray
     velocity_noise_std: FloatArray
     torque_noise_std: FloatArray
-    measurement_delay_steps: NDArray[np.int64]
-    command_delay_steps: NDArray[np.int64]
+    measurement_delay_steps: NDArray[np.int64]  # plant steps
+    command_delay_periods: NDArray[np.int64]  # control periods (the drive applies a command whole cycles late)
     viscous_p: FloatArray
     viscous_a: FloatArray
     coulomb_p: FloatArray
     coulomb_a: FloatArray
     pulse_amplitude: FloatArray
+    counts_per_rev: NDArray[np.int64]  # both joints' angles quantised to this many counts; 0 = exact
+    difference_velocity: NDArray[np.bool_]  # velocity differenced from those counts (firmware), else exact
 
     @classmethod
     def uniform(
@@ -113,6 +132,8 @@ class CaseParams:
         measurement_delay: float = 0.0,
         command_delay: float = 0.0,
         pulse_amplitude: float = 0.0,
+        counts_per_rev: int = 0,
+        difference_velocity: bool = False,
     ) -> CaseParams:
         f = plant.friction
 
@@ -125,12 +146,14 @@ class CaseParams:
             velocity_noise_std=full(velocity_noise_std),
             torque_noise_std=full(torque_noise_std),
             measurement_delay_steps=np.full(n, round(measurement_delay / settings.step), dtype=np.int64),
-            command_delay_steps=np.full(n, round(command_delay / settings.step), dtype=np.int64),
+            command_delay_periods=np.full(n, round(command_delay * settings.control_rate), dtype=np.int64),
             viscous_p=full(f.viscous_p),
             viscous_a=full(f.viscous_a),
             coulomb_p=full(f.coulomb_p),
             coulomb_a=full(f.coulomb_a),
             pulse_amplitude=full(pulse_amplitude),
+            counts_per_rev=np.full(n, counts_per_rev, dtype=np.int64),
+            difference_velocity=np.full(n, difference_velocity, dtype=np.bool_),
         )
 
     def __len__(self) -> int:
@@ -180,77 +203,28 @@ class BatchResult:
         )
 
 
-def wrap_angle(a: Any) -> Any:
-    """Angle(s) wrapped to [−π, π)."""
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def classify(
     final: JointState,
     theta_a_window_start: FloatArray,
     blown_up: NDArray[np.bool_],
     settings: BatchSettings,
+    upright_since: FloatArray | None = None,
 ) -> NDArray[np.int8]:
-    """Converged: within the angle and rate bands of upright at the end (angles modulo 2π).
-    Helicopter: otherwise, if the active link made at least one full turn in the final window.
-    Diverged: everything else (fell, folded, wandered, or blew up numerically)."""
-    tp, ta, wp, wa = (np.asarray(v, dtype=float) for v in final)
-    near = (
-        (np.abs(wrap_angle(tp)) <= settings.converge_angle)
-        & (np.abs(wrap_angle(ta)) <= settings.converge_angle)
-        & (np.abs(wp) <= settings.converge_rate)
-        & (np.abs(wa) <= settings.converge_rate)
+    """Converged: ``closedloop.success.converged`` (θ_p modulo 2π, θ_a UNWRAPPED, inside the bands over the
+    run's last ``converge_window`` s; ``upright_since`` per case, NaN = outside; None = judge the final state
+    alone). Helicopter: otherwise, if the active link made at least one full turn in the final window.
+    Diverged: everything else (fell, folded, wandered, turned the elbow over, or blew up numerically)."""
+    fin = JointState(*(np.asarray(v, dtype=float) for v in final))
+    since = np.zeros(fin.theta_p.shape) if upright_since is None else upright_since
+    near = converged(
+        fin, since, settings.duration, settings.converge_angle, settings.converge_rate, settings.converge_window
     )
-    spinning = np.abs(ta - theta_a_window_start) >= 2.0 * math.pi
-    out = np.full(tp.shape, Outcome.DIVERGED, dtype=np.int8)
+    spinning = np.abs(fin.theta_a - theta_a_window_start) >= 2.0 * math.pi
+    out = np.full(fin.theta_p.shape, Outcome.DIVERGED, dtype=np.int8)
     out[spinning] = Outcome.HELICOPTER
     out[near] = Outcome.CONVERGED
     out[blown_up] = Outcome.DIVERGED
     return out
-
-
-def _accelerations(
-    m: AcrobotModel,
-    tp: FloatArray,
-    ta: FloatArray,
-    wp: FloatArray,
-    wa: FloatArray,
-    tau_a: FloatArray,
-    gen_p: FloatArray | float,
-    cp: CaseParams | None,
-    eps: float,
-    fx: float,
-    fy: float,
-) -> tuple[FloatArray, FloatArray]:
-    # dynamics.accelerations with its mass matrix and bias inlined (half the array
-    # temporaries: this is the hot path), friction taken per case (``cp``; None = none)
-    # and an extra generalised torque on the passive joint (the random pulses).
-    s_a, c_a = np.sin(ta), np.cos(ta)
-    s_pa = np.sin(tp + ta)
-    h = m.a_c * s_a
-    g_a = m.grav_a * s_pa
-    m_pp = m.a_pp + 2.0 * m.a_c * c_a
-    m_pa = m.a_pa + m.a_c * c_a
-    r_p = h * (2.0 * wp + wa) * wa + m.grav_p * np.sin(tp) + g_a + gen_p
-    r_a = tau_a - h * wp * wp + g_a
-    if cp is not None:
-        r_p = r_p - cp.viscous_p * wp - cp.coulomb_p * np.tanh(wp / eps)
-        r_a = r_a - cp.viscous_a * wa - cp.coulomb_a * np.tanh(wa / eps)
-    if fx != 0.0 or fy != 0.0:
-        q_p, q_a = tip_force_torques(m, tp, ta, fx, fy, np)
-        r_p = r_p + q_p
-        r_a = r_a + q_a
-    inv = 1.0 / (m_pp * m.a_aa - m_pa * m_pa)
-    return (m.a_aa * r_p - m_pa * r_a) * inv, (m_pp * r_a - m_pa * r_p) * inv
-
-
-def _tip_force(disturbances: Sequence[TipForce], t: float) -> tuple[float, float]:
-    fx = fy = 0.0
-    for d in disturbances:
-        if d.t_start <= t < d.t_end:
-            fx += d.fx
-            fy += d.fy
-    return fx, fy
 
 
 def pulse_schedule(n: int, settings: BatchSettings, seed: int) -> tuple[FloatArray, FloatArray]:
@@ -274,7 +248,6 @@ def simulate_chunk(
 ) -> BatchResult:
     """Simulate one chunk in this process. ``progress`` gets the fraction done, every ~1 %."""
     m = AcrobotModel.from_params(plant)
-    eps = plant.friction.coulomb_smoothing
     n = len(cases)
     tp, ta, wp, wa = (np.array(v, dtype=float, copy=True).reshape(n) for v in initial)
     rng = np.random.default_rng([settings.seed, chunk_index])
@@ -284,128 +257,114 @@ def simulate_chunk(
     dt = settings.step
     n_sub = settings.steps_per_control
     n_steps = settings.total_steps
+    n_periods = -(-n_steps // n_sub)
     window_step = max(0, n_steps - round(settings.helicopter_window / dt))
-    idx = np.arange(n)
 
-    # Ring buffers at plant-step resolution: the state the sensor sees d_m steps late,
-    # and the torque the drive applies d_c steps after it was commanded.
-    d_m, d_c = cases.measurement_delay_steps, cases.command_delay_steps
-    len_m, len_c = int(d_m.max(initial=0)) + 1, int(d_c.max(initial=0)) + 1
-    hist = np.empty((len_m, 4, n))
-    hist[:] = np.stack([tp, ta, wp, wa])[None]
-    cmd_hist = np.zeros((len_c, n))
+    if any(bool(np.any(getattr(cases, k))) for k in ("viscous_p", "viscous_a", "coulomb_p", "coulomb_a")):
+        # Friction per case: the model's friction fields become arrays (dynamics.model computes them as given).
+        per_case: dict[str, Any] = {k: getattr(cases, k) for k in ("viscous_p", "viscous_a", "coulomb_p", "coulomb_a")}
+        m = replace(m, **per_case)
+    noisy = bool(np.any(cases.angle_noise_std) or np.any(cases.velocity_noise_std))
+    sensor = Sensor(
+        SensorSpec(
+            counts_p=cases.counts_per_rev,
+            counts_a=cases.counts_per_rev,
+            difference_velocity=cases.difference_velocity,
+            velocity_sample_steps=settings.velocity_sample_steps if np.any(cases.difference_velocity) else 1,
+            velocity_filter_tau=settings.velocity_filter_tau,
+            delay_steps=cases.measurement_delay_steps if np.any(cases.measurement_delay_steps) else 0,
+            angle_noise_std=cases.angle_noise_std,
+            velocity_noise_std=cases.velocity_noise_std,
+        ),
+        dt,
+        rng=rng if noisy else None,
+        always_draw=True,  # every channel once any is noisy: the sweeps' seeded stream since they exist
+        xp=np,
+    )
+    d_c = cases.command_delay_periods
+    act = Actuator(
+        limit=cases.torque_limit,
+        delay_periods=d_c if np.any(d_c) else 0,
+        substep=dt,
+        noise_std=cases.torque_noise_std,
+        rng=rng if np.any(cases.torque_noise_std) else None,
+        initial=np.zeros(n),
+        xp=np,
+    )
+
+    if pulses is not None and settings.pulse_count:
+        p_start, p_sign = pulses
+        p_amp = cases.pulse_amplitude[:, None] * p_sign
+        p_end = p_start + settings.pulse_duration
+
+        def passive_torque(t: float) -> Any:
+            return np.sum(np.where((p_start <= t) & (t < p_end), p_amp, 0.0), axis=1)
+
+        step = PlantStep(m, dt, disturbances=settings.disturbances, passive_torque=passive_torque, xp=np)
+    else:
+        step = PlantStep(m, dt, disturbances=settings.disturbances, xp=np)
 
     peak = np.zeros(n)
     peak_raw = np.zeros(n)
     dead = np.zeros(n, dtype=bool)
+    settling = Settling(n, angle_tol=settings.converge_angle, rate_tol=settings.converge_rate)
     ta_window = ta.copy()
-    held = np.zeros(n)
-    tau = held
-    has_friction = any(bool(np.any(getattr(cases, k))) for k in ("viscous_p", "viscous_a", "coulomb_p", "coulomb_a"))
-    fric: CaseParams | None = cases if has_friction else None
-    noisy = bool(np.any(cases.angle_noise_std) or np.any(cases.velocity_noise_std))
-    torque_noisy = bool(np.any(cases.torque_noise_std))
-    if pulses is not None and settings.pulse_count:
-        p_start, p_sign = pulses
-        p_amp = cases.pulse_amplitude[:, None] * p_sign
-    else:
-        p_start = p_amp = np.zeros((n, 0))
     rec_t: list[float] = []
     rec: list[FloatArray] = []
     report_every = max(1, n_steps // 100)
+    live_peak = [peak]
+
+    def gate(tau: Any) -> Any:
+        tau = np.where(dead, 0.0, tau)
+        live_peak[0] = np.maximum(live_peak[0], np.abs(tau))
+        return tau
+
+    window = [ta_window]
+
+    def freeze_blown_up(s: JointState) -> JointState:
+        tp, ta, wp, wa = s
+        bad = ~(np.isfinite(tp) & np.isfinite(ta) & (np.abs(wp) < settings.max_rate))
+        bad |= ~(np.isfinite(wa) & (np.abs(wa) < settings.max_rate))
+        if not bad.any():
+            return s
+        # Freeze blown-up cases at rest so they cannot poison the others' arithmetic (nor the controller's).
+        dead[:] |= bad
+        return JointState(*(np.where(dead, 0.0, v) for v in s))
+
+    def on_substep(j: int, t: float, s: JointState, tau: Any) -> None:
+        if j + 1 == window_step:
+            window[0] = s.theta_a.copy()
+        if settings.record_every and j % settings.record_every == 0:
+            rec_t.append(t)
+            rec.append(np.stack([s.theta_p, s.theta_a, s.omega_p, s.omega_a, tau], axis=-1))
+        if progress is not None and (j + 1) % report_every == 0:
+            progress((j + 1) / n_steps)
 
     with np.errstate(all="ignore"):
-        for j in range(n_steps):
-            t = j * dt
-            sample = j % n_sub == 0
-            if len_m > 1:
-                hist[j % len_m] = (tp, ta, wp, wa)
-            if sample:
-                if len_m > 1:
-                    meas = hist[(j - d_m) % len_m, :, idx].T
-                    mtp, mta, mwp, mwa = meas[0], meas[1], meas[2], meas[3]
-                else:
-                    mtp, mta, mwp, mwa = tp, ta, wp, wa
-                if noisy:
-                    mtp = mtp + rng.standard_normal(n) * cases.angle_noise_std
-                    mta = mta + rng.standard_normal(n) * cases.angle_noise_std
-                    mwp = mwp + rng.standard_normal(n) * cases.velocity_noise_std
-                    mwa = mwa + rng.standard_normal(n) * cases.velocity_noise_std
-                raw = np.asarray(controller.torque_batch(JointState(mtp, mta, mwp, mwa), t), dtype=float)
-                raw = np.broadcast_to(raw, (n,))
-                peak_raw = np.maximum(peak_raw, np.where(dead, 0.0, np.abs(raw)))
-                held = np.clip(raw, -cases.torque_limit, cases.torque_limit)
-                if torque_noisy:
-                    held = held + rng.standard_normal(n) * cases.torque_noise_std
-            if len_c > 1:
-                cmd_hist[j % len_c] = held
-                tau = np.where(dead, 0.0, np.nan_to_num(cmd_hist[(j - d_c) % len_c, idx], nan=0.0))
-                peak = np.maximum(peak, np.abs(tau))
-            elif sample:
-                tau = np.where(dead, 0.0, np.nan_to_num(held, nan=0.0))
-                peak = np.maximum(peak, np.abs(tau))
-            fx, fy = _tip_force(settings.disturbances, t)
-            gen_p: FloatArray | float = 0.0
-            if p_amp.shape[1]:
-                on = (p_start <= t) & (t < p_start + settings.pulse_duration)
-                gen_p = np.sum(np.where(on, p_amp, 0.0), axis=1)
-            tp, ta, wp, wa = _rk4(m, tp, ta, wp, wa, tau, gen_p, fric, eps, fx, fy, dt)
-            if j % n_sub == n_sub - 1:
-                bad = ~(np.isfinite(tp) & np.isfinite(ta) & (np.abs(wp) < settings.max_rate))
-                bad |= ~(np.isfinite(wa) & (np.abs(wa) < settings.max_rate))
-                if bad.any():
-                    # Freeze blown-up cases at rest so they cannot poison the others' arithmetic.
-                    dead |= bad
-                    tp, ta, wp, wa = (np.where(dead, 0.0, v) for v in (tp, ta, wp, wa))
-            if j + 1 == window_step:
-                ta_window = ta.copy()
-            if settings.record_every and j % settings.record_every == 0:
-                rec_t.append(t)
-                rec.append(np.stack([tp, ta, wp, wa, tau], axis=-1))
-            if progress is not None and (j + 1) % report_every == 0:
-                progress((j + 1) / n_steps)
+        state = JointState(tp, ta, wp, wa)
+        sensor.observe(0, state)
+        for k in range(n_periods):
+            j0 = k * n_sub
+            t = j0 * dt
+            settling.update(t, state)  # the success criterion's clock, every control tick as in ``simulate``
+            raw = np.asarray(controller.torque_batch(sensor.read(), t), dtype=float)
+            raw = np.broadcast_to(raw, (n,))
+            peak_raw = np.maximum(peak_raw, np.where(dead, 0.0, np.abs(raw)))
+            act.command(raw)
+            times = [j * dt for j in range(j0, min(j0 + n_sub, n_steps))]
+            state = step.period(
+                state, act, sensor, times, j0, gate=gate, on_substep=on_substep, end_of_period=freeze_blown_up
+            )
 
-    final = JointState(tp, ta, wp, wa)
+    final = state
     return BatchResult(
         final=final,
-        outcome=classify(final, ta_window, dead, settings),
-        peak_torque=peak,
+        outcome=classify(final, window[0], dead, settings, settling.since),
+        peak_torque=live_peak[0],
         peak_torque_raw=peak_raw,
         blown_up=dead,
         time=np.array(rec_t),
         trajectory=np.stack(rec) if rec else np.zeros((0, 0, 5)),
-    )
-
-
-def _rk4(
-    m: AcrobotModel,
-    tp: FloatArray,
-    ta: FloatArray,
-    wp: FloatArray,
-    wa: FloatArray,
-    tau: FloatArray,
-    gen_p: FloatArray | float,
-    cp: CaseParams | None,
-    eps: float,
-    fx: float,
-    fy: float,
-    dt: float,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    # Same stages as dynamics.integrate.rk4_step (tested against it).
-    h = 0.5 * dt
-    a1p, a1a = _accelerations(m, tp, ta, wp, wa, tau, gen_p, cp, eps, fx, fy)
-    w2p, w2a = wp + h * a1p, wa + h * a1a
-    a2p, a2a = _accelerations(m, tp + h * wp, ta + h * wa, w2p, w2a, tau, gen_p, cp, eps, fx, fy)
-    w3p, w3a = wp + h * a2p, wa + h * a2a
-    a3p, a3a = _accelerations(m, tp + h * w2p, ta + h * w2a, w3p, w3a, tau, gen_p, cp, eps, fx, fy)
-    w4p, w4a = wp + dt * a3p, wa + dt * a3a
-    a4p, a4a = _accelerations(m, tp + dt * w3p, ta + dt * w3a, w4p, w4a, tau, gen_p, cp, eps, fx, fy)
-    k = dt / 6.0
-    return (
-        tp + k * (wp + 2.0 * w2p + 2.0 * w3p + w4p),
-        ta + k * (wa + 2.0 * w2a + 2.0 * w3a + w4a),
-        wp + k * (a1p + 2.0 * a2p + 2.0 * a3p + a4p),
-        wa + k * (a1a + 2.0 * a2a + 2.0 * a3a + a4a),
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from acrobot_hil.config.emulator import true_plant
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller
 from acrobot_hil.dynamics import AcrobotModel, com_state
@@ -26,7 +27,7 @@ class SimRecorderTap:
 
     def __init__(self, recorder: Recorder, cfg: AcrobotConfig) -> None:
         self._rec = recorder
-        self._model = AcrobotModel.from_params(cfg.plant)
+        self._model = AcrobotModel.from_params(true_plant(cfg))  # the CoM of the TRUE state
         self._decimation = max(1, round(cfg.sim.control_rate / cfg.sim.log_rate))
         self._tick = 0
 

@@ -30,8 +30,11 @@ def summary_lines(cfg: AcrobotConfig, r: SimResult) -> list[str]:
         verdict = "DIVERGED (state left the simulation envelope)"
     else:
         verdict = f"did NOT converge within {cfg.sim.duration:g} s"
+    emu = cfg.emulator
+    plant = "emulator.plant" if emu.plant is not None else f"{emu.twin.kind} twin (emulator.twin, docs/twin.md)"
     return [
         f"controller: {cfg.controller.kind}",
+        f"true plant: {plant}",
         f"result: {verdict}",
         f"peak |tau_a|: {r.peak_torque:.1f} N·m (limit {cfg.limits.torque:g} N·m)",
         "final state: "

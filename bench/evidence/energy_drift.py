@@ -1,4 +1,4 @@
-"""Energy drift of the scalar RK4 over 10 s without torque or friction: the README's Physics figures.
+"""Energy drift of the scalar RK4 over 10 s without torque or friction: the Physics figures of docs/design.md.
 
     .venv/bin/python bench/evidence/energy_drift.py            # about 10 s
 

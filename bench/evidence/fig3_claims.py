@@ -1,4 +1,4 @@
-"""The README's Fig. 3 figures, recomputed: the literal law's swing, and which laws recover from where.
+"""The Fig. 3 figures of docs/findings.md, recomputed: the literal law's swing, and which laws recover from where.
 
     .venv/bin/python bench/evidence/fig3_claims.py            # about a minute on one core
     .venv/bin/python bench/evidence/fig3_claims.py --json

@@ -23,7 +23,7 @@ defect() {
   exit 0
 }
 
-for m in virtio_blk squashfs overlay can can_raw vcan; do
+for m in virtio_blk squashfs overlay can can_raw can_bcm vcan; do
   modprobe "$m" 2>/dev/null || infra "modprobe $m failed in the VM"
 done
 

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from acrobot_hil.analysis.analyze import AnalysisOptions, analyze_log
-from acrobot_hil.analysis.synthetic import lqr_law, simulate_to_log, sine_torque
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
 from acrobot_hil.recorder.columns import read_columns
+from tests.analysis.synthetic import lqr_law, simulate_to_log, sine_torque
 
 CFG = AcrobotConfig()
 MODEL = AcrobotModel.from_params(CFG.plant)

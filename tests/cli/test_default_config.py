@@ -60,6 +60,10 @@ def test_lookup_order(tmp_path: Path) -> None:
     assert given.line() == f"config: {tmp_path / 'x.yaml'}"
 
 
+# /acrobot/state is the MEASURED state: the realistic twin's encoder quantises θ_p to 65536 counts per turn.
+HALF_COUNT = math.pi / 65536
+
+
 def _first_state(log: Path) -> dict[str, Any]:
     with log.open("rb") as fh:
         for _, _, msg in make_reader(fh).iter_messages(topics=["/acrobot/state"]):
@@ -80,7 +84,7 @@ def test_sim_from_an_empty_folder_names_and_uses_the_packaged_config(tmp_path: P
     )
     assert res.returncode == 0, res.stderr
     assert res.stderr.splitlines() == [PACKAGED_LINE]
-    assert _first_state(tmp_path / "s.mcap")["theta_p"] == pytest.approx(math.radians(10.0))
+    assert _first_state(tmp_path / "s.mcap")["theta_p"] == pytest.approx(math.radians(10.0), abs=HALF_COUNT)
 
 
 def test_a_local_configs_paper_yaml_wins(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -90,7 +94,7 @@ def test_a_local_configs_paper_yaml_wins(tmp_path: Path, monkeypatch: pytest.Mon
     res = CliRunner().invoke(app, ["sim", "--duration", "0.02", "--out", "s.mcap"])
     assert res.exit_code == 0, res.output
     assert "config: configs/paper.yaml (default: found in this folder)" in res.output.splitlines()
-    assert _first_state(tmp_path / "s.mcap")["theta_p"] == pytest.approx(math.radians(3.0))
+    assert _first_state(tmp_path / "s.mcap")["theta_p"] == pytest.approx(math.radians(3.0), abs=HALF_COUNT)
 
 
 class _StopError(Exception):

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from acrobot_hil.config import AcrobotConfig, ConfigError, dump_config, load_config, parse_config
+from acrobot_hil.config.emulator import EmulatorConfig
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -101,4 +102,10 @@ def test_evidence_config_is_the_paper_config_under_150_nm() -> None:
     assert evidence.limits.torque == 150.0
     assert evidence.controller.mpc.torque_limit is None and evidence.controller.lqr_integral.torque_limit is None
     paper["limits"]["torque"] = 150.0
+    # ... and on the perfect twin those runs had (the true plant = the model): docs/twin.md.
+    assert evidence.emulator == EmulatorConfig.model_validate({"twin": {"kind": "perfect"}})
+    paper["emulator"] = evidence.emulator.model_dump()
+    # ... and without the Kalman stage paper.yaml now runs its controller behind (docs/controllers.md).
+    assert evidence.estimator.kind == "none"
+    paper["estimator"] = evidence.estimator.model_dump()
     assert evidence.model_dump() == paper

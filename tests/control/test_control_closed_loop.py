@@ -52,7 +52,10 @@ def _near_upright(s: JointState, angle: float, rate: float) -> bool:
 
 @pytest.fixture(scope="module")
 def paper_cfg() -> AcrobotConfig:
-    return load_config("configs/paper.yaml")
+    """The laws themselves, on the measured state: paper.yaml without its estimator stage (tests/estimation
+    covers the stage, test_default_controller.py the default controller as shipped)."""
+    cfg = load_config("configs/paper.yaml")
+    return cfg.model_copy(update={"estimator": cfg.estimator.model_copy(update={"kind": "none"})})
 
 
 @pytest.mark.slow

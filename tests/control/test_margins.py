@@ -104,7 +104,7 @@ def test_lqr_ranges_are_the_edges_of_stability(paper: AcrobotConfig) -> None:
             assert abscissa(**{name: edge - side * 1e-3}) < 0.0
             assert abscissa(**{name: edge + side * 1e-3}) > 0.0
         ranges[name] = rng
-    # The figures the README quotes (l_p about −5 %/+4 %, l_a −4 %/+6 %, masses about ±11 %).
+    # The figures docs/findings.md quotes (l_p about −5 %/+4 %, l_a −4 %/+6 %, masses about ±11 %).
     assert ranges["l_p"] == pytest.approx((0.948, 1.038), abs=2e-3)
     assert ranges["l_a"] == pytest.approx((0.963, 1.058), abs=2e-3)
     assert ranges["m_p"] == pytest.approx((0.888, 1.116), abs=2e-3)

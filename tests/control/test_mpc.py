@@ -26,11 +26,16 @@ LIMIT = 150.0  # N·m: the bound under which the linear controllers lose the Fig
 
 
 def _cfg(kind: str = "mpc", solve: str = "inline", **sim: object) -> AcrobotConfig:
-    """configs/paper.yaml, Fig. 4 case: upright start, 5 N at the tip for 3 s, |τ_a| ≤ 150 N·m."""
+    """configs/paper.yaml, Fig. 4 case: upright start, 5 N at the tip for 3 s, |τ_a| ≤ 150 N·m, on the PERFECT
+    twin (the model itself, exact sensing): what these tests pin is the controller's own arithmetic and the
+    result as it stood before issue 12, with the MPC's own observer (no estimator stage). The realistic twin and
+    the estimator: tests/control/test_mpc_rig.py."""
     data = PAPER.model_dump()
     data["limits"]["torque"] = LIMIT
     data["controller"]["kind"] = kind
     data["controller"]["mpc"]["solve"] = solve
+    data["emulator"]["twin"]["kind"] = "perfect"
+    data["estimator"]["kind"] = "none"
     data["sim"].update({"initial": InitialState().model_dump(), "disturbances": [FIG4_FORCE.model_dump()], **sim})
     return AcrobotConfig.model_validate(data)
 
@@ -82,6 +87,7 @@ def test_deterministic_inline_and_reset_between_runs() -> None:
 
 def _bounded(limit: float, **mpc: object) -> AcrobotConfig:
     data = PAPER.model_dump()
+    data["estimator"]["kind"] = "none"  # the MPC itself, not behind the stage
     data["limits"]["torque"] = limit
     data["controller"]["kind"] = "mpc"
     data["controller"]["mpc"].update({"solve": "inline", **mpc})
@@ -154,8 +160,11 @@ def test_sim_says_so_where_the_run_starts(tmp_path: Path) -> None:
 # -- batch and scalar interfaces ------------------------------------------------------------------
 
 
-def test_torque_batch_equals_torque_and_non_finite_rows_give_zero() -> None:
-    cfg = _cfg()
+@pytest.mark.parametrize("tracking", [False, True], ids=["plan-only", "tracking"])
+def test_torque_batch_equals_torque_and_non_finite_rows_give_zero(tracking: bool) -> None:
+    data = _cfg().model_dump()
+    data["controller"]["mpc"]["tracking"] = tracking  # the tracking loop too: per case, bit for bit
+    cfg = AcrobotConfig.model_validate(data)
     model = AcrobotModel.from_params(cfg.plant)
     single, batch = _mpc(cfg), _mpc(cfg)
     n_same = 3
@@ -183,9 +192,16 @@ def _mpc_threads() -> set[threading.Thread]:
     return {th for th in threading.enumerate() if th.name.startswith("mpc")}
 
 
+# Wall-clock seconds per plant second in the real-clock test. 1 would be the bus's pace; a shared 2-core CI
+# host at load ~10 then delivers plans a whole re-plan interval late and the plant falls (measured, with the
+# code before and after issue 12 alike). At 4 the solves still land at whatever cycle they finish, which is
+# what the test is about, with room for a loaded host.
+_SLOWDOWN = 4.0
+
+
 def _loop(ctl: MpcController, model: AcrobotModel, duration: float, wall_clock: bool) -> list[JointState]:
-    """A 1 kHz loop around the plant. On the wall clock each tick waits for its deadline, so background
-    solves land at whatever cycle they finish, as on the bus; otherwise it runs flat out."""
+    """A 1 kHz loop around the plant. On the wall clock each tick waits for its deadline (``_SLOWDOWN`` × the
+    period), so background solves land at whatever cycle they finish, as on the bus; otherwise flat out."""
     x = JointState(0.02, 0.0, 0.0, 0.0)
     period = 1e-3
     out = [x]
@@ -194,7 +210,7 @@ def _loop(ctl: MpcController, model: AcrobotModel, duration: float, wall_clock: 
         tau = ctl.torque(x, k * period)
         x = rk4_step(model, rk4_step(model, x, tau, period / 2), tau, period / 2)
         out.append(x)
-        wait = start + (k + 1) * period - time.perf_counter()
+        wait = start + (k + 1) * period * _SLOWDOWN - time.perf_counter()
         if wall_clock and wait > 0:
             time.sleep(wait)
     return out

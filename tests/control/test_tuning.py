@@ -1,4 +1,4 @@
-"""The posture-loop tuning and the upright spectra the README and the config defaults quote."""
+"""The posture-loop tuning and the upright spectra docs/findings.md and the config defaults quote."""
 
 from __future__ import annotations
 
@@ -34,13 +34,15 @@ def test_literal_law_spectrum_is_minus_57_1_minus_0_94_and_a_double_zero(paper: 
     assert np.abs(eig[2:]).max() < 1e-3
 
 
-def test_optimum_is_the_config_default_to_three_decimals(optimum: tuning.PostureTuning) -> None:
+def test_two_gain_optimum_is_the_earlier_loop_to_three_decimals(optimum: tuning.PostureTuning) -> None:
+    # The θ_a/θ̇_a-only loop that shipped before the posture gains were derived (docs/controllers.md).
     assert optimum.k_a == pytest.approx(-0.009, abs=5e-4)
     assert optimum.d_a == pytest.approx(-0.023, abs=5e-4)
-    # The shipped defaults are that optimum rounded, not independent literals.
-    assert (PostureLoop().k_a, PostureLoop().d_a) == (round(optimum.k_a, 3), round(optimum.d_a, 3))
+    assert (round(optimum.k_a, 3), round(optimum.d_a, 3)) == (-0.009, -0.023)
     assert optimum.abscissa == pytest.approx(-0.401, abs=5e-4)
     assert float(np.max(optimum.eigenvalues.real)) == pytest.approx(optimum.abscissa, abs=1e-9)
+    # The shipped default derives all four gains instead (tests/control/test_posture.py).
+    assert PostureLoop().derived
 
 
 def test_optimum_is_a_local_minimum_of_the_spectral_abscissa(

@@ -36,7 +36,13 @@ def test_sigkilled_controller_leaves_the_drive_without_torque(clock: str) -> Non
         {
             # Generous watchdogs: a stall of this shared machine must not trip the healthy phase.
             "bus": {"heartbeat_consumer_ms": 1000, "sync_timeout_cycles": 1000, "rpdo_timeout_cycles": 1000},
-            "emulator": {"clock": clock, "lockstep_sync_timeout_s": 1.0, "abort_connection_option": 1},
+            # The perfect twin's ideal motor: the first torque seen is the 20 N·m commanded, not its lagged rise.
+            "emulator": {
+                "twin": {"kind": "perfect"},
+                "clock": clock,
+                "lockstep_sync_timeout_s": 1.0,
+                "abort_connection_option": 1,
+            },
         }
     )
     server, channel = listen("unix")

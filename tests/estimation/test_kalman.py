@@ -21,7 +21,9 @@ QUANTUM = 2.0 * math.pi / COUNTS
 
 @pytest.fixture(scope="module")
 def paper() -> AcrobotConfig:
-    return load_config("configs/paper.yaml")
+    """paper.yaml with its estimator stage off: each test here composes the stage it needs."""
+    cfg = load_config("configs/paper.yaml")
+    return cfg.model_copy(update={"estimator": EstimatorSettings(kind="none")})
 
 
 def quantise(a: float) -> float:
@@ -140,3 +142,15 @@ def test_the_filter_steps_at_the_period_it_is_called_at(paper: AcrobotConfig) ->
     assert default.estimator.dt == pytest.approx(1.0 / cfg.sim.control_rate)
     assert bus.estimator.dt == pytest.approx(0.002)
     assert not np.allclose(default.estimator.gain, bus.estimator.gain)
+
+
+@pytest.mark.parametrize(("accel", "walk"), [(1e-9, 1e6), (1e6, 1e6), (1e-9, 0.0)])
+def test_extreme_noise_ratios_still_give_a_finite_gain(accel: float, walk: float) -> None:
+    # Van Loan's Q is symmetric only to rounding; at a ratio of 1e15 the Riccati solver refused it
+    # ("Matrix q should be symmetric") and `sim` ended on a bare ValueError.
+    from acrobot_hil.estimation.kalman import steady_gain
+
+    s = EstimatorSettings(kind="kalman", accel_noise=accel, disturbance_walk=walk)
+    K = steady_gain(AcrobotModel.from_params(AcrobotConfig().plant), s, 1e-3, 2.0 * math.pi / 131072)
+    assert K.shape == (6, 2)
+    assert np.all(np.isfinite(K))

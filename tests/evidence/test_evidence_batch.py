@@ -126,18 +126,26 @@ def test_spinning_active_link_is_helicopter() -> None:
     assert abs(float(res.final.theta_a[0])) > 4 * math.pi
 
 
-def test_classify_wraps_angles_and_respects_bands() -> None:
+def test_classify_wraps_theta_p_not_theta_a_and_respects_bands() -> None:
     s = BatchSettings()
     two_pi = 2.0 * math.pi
     final = JointState(
-        np.array([0.0, two_pi, 0.0, math.radians(3.0), 0.0]),
-        np.array([0.0, -two_pi, 0.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 0.05, 0.0, 0.0]),
-        np.array([0.0, 0.0, 0.2, 0.0, 0.0]),
+        np.array([0.0, two_pi, 0.0, math.radians(3.0), 0.0, 0.0]),
+        np.array([0.0, 0.0, 0.0, 0.0, 0.0, -two_pi]),
+        np.array([0.0, 0.0, 0.05, 0.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 0.2, 0.0, 0.0, 0.0]),
     )
     start = final.theta_a.copy()
-    out = classify(final, start, np.array([False, False, False, False, True]), s)
-    assert out.tolist() == [Outcome.CONVERGED, Outcome.CONVERGED, Outcome.DIVERGED, Outcome.DIVERGED, Outcome.DIVERGED]
+    out = classify(final, start, np.array([False, False, False, False, True, False]), s)
+    # θ_p over the top is upright again; an elbow one full turn round (θ_a = −2π, unwrapped) is not.
+    assert out.tolist() == [
+        Outcome.CONVERGED,
+        Outcome.CONVERGED,
+        Outcome.DIVERGED,
+        Outcome.DIVERGED,
+        Outcome.DIVERGED,
+        Outcome.DIVERGED,
+    ]
 
 
 def test_torque_limit_is_applied_per_case() -> None:

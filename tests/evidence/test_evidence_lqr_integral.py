@@ -105,6 +105,7 @@ def _push_cfg(kind: str) -> AcrobotConfig:
         {
             "controller": {"kind": kind},
             "limits": {"torque": 150.0},
+            "emulator": {"twin": {"kind": "perfect"}},  # the batch twin of this run is on the model itself
             "sim": {
                 "duration": 10.0,
                 "step": 5e-4,
@@ -130,7 +131,7 @@ def test_recovers_from_the_push_in_the_batch_integrator() -> None:
     res = simulate_batch(CFG.plant, lambda: make_controller("lqr-integral", CFG), init, st, cases)
     assert res.outcome.tolist() == [Outcome.CONVERGED]
     # What the law itself asked for, before the batch simulator's clamp at 150 N·m: it recovers
-    # without ever reaching the bound (README: peak 32 N·m), so neither clamp nor anti-windup acted.
+    # without ever reaching the bound (docs/findings.md: peak 32 N·m), so neither clamp nor anti-windup acted.
     assert res.peak_torque_raw[0] == pytest.approx(PEAK_RAW, abs=0.5)
     assert res.peak_torque_raw[0] <= 150.0
 

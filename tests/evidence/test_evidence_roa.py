@@ -113,7 +113,8 @@ def test_robustness_scores_follow_the_levels() -> None:
         Level("torque limit", 0.5, "N·m", case={"torque_limit": 0.5}),
         Level("mass m_p", 1.125, "× nominal", model_scale={"m_p": 1.125}),
     ]
-    r = run_study(CFG, "lqr", starts=3, duration=2.0, levels=levels)
+    # 3 s: "converged" means inside the band over the last second, and LQR's first swing leaves it for ~1.2 s.
+    r = run_study(CFG, "lqr", starts=3, duration=3.0, levels=levels)
     assert r.success.shape == (3, 3)
     assert r.success[0].all()  # tiny starts from upright: nominal LQR balances
     assert not r.success[1].any()  # 0.5 N·m cannot hold the Acrobot up

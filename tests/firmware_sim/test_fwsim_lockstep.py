@@ -21,7 +21,7 @@ def test_lockstep_trajectory_matches_offline_reference() -> None:
     plant = {"l_p": 0.75, "l_a": 0.5, "m_p": 7.0, "m_a": 8.0, "friction": {"viscous_p": 0.05, "viscous_a": 0.1}}
     cfg = make_config(
         plant={"l_p": 0.75, "l_a": 0.5, "m_p": 7.0, "m_a": 8.0},  # the controller's model...
-        emulator={"plant": plant, "initial": {"theta_p": 0.1, "theta_a": -0.2}},  # ...differs from the truth
+        emulator={"twin": {"kind": "perfect"}, "plant": plant, "initial": {"theta_p": 0.1, "theta_a": -0.2}},
         bus={"rpdo_timeout_cycles": 1000},
     )
     rig = Rig(cfg)
@@ -68,7 +68,11 @@ def test_lockstep_trajectory_matches_offline_reference() -> None:
 def test_lockstep_with_motor_lag_and_current_limit() -> None:
     cfg = make_config(
         bus={"rpdo_timeout_cycles": 1000},
-        emulator={"motor": {"torque_time_constant": 0.002, "current_limit": 30.0}, "hold_until_enabled": False},
+        emulator={
+            "twin": {"kind": "perfect"},
+            "motor": {"torque_time_constant": 0.002, "current_limit": 30.0},
+            "hold_until_enabled": False,
+        },
     )
     rig = Rig(cfg)
     try:

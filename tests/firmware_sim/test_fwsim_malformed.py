@@ -61,7 +61,8 @@ def test_nmt_unknown_ids_sdo_short_rtr_extended(rig: Rig) -> None:
     assert rig.emu.drive.counters.malformed == 2
 
 
-def test_random_frames_never_break_the_emulator(rig: Rig) -> None:
+def test_random_frames_never_break_the_emulator(perfect_rig: Rig) -> None:
+    rig = perfect_rig  # its last check reads 0x6077 exactly: the ideal motor of the perfect twin
     rng = random.Random(1234)
     rig.enable()
     emu = rig.emu

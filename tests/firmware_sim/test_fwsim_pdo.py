@@ -22,7 +22,10 @@ from acrobot_hil.canopen import (
 
 def test_default_tpdos_carry_the_sampled_state_in_documented_units() -> None:
     cfg = make_config(
-        emulator={"initial": {"theta_p": 0.3, "theta_a": -0.4, "omega_p": 1.5, "omega_a": -2.0}},
+        emulator={
+            "twin": {"kind": "perfect"},
+            "initial": {"theta_p": 0.3, "theta_a": -0.4, "omega_p": 1.5, "omega_a": -2.0},
+        },
     )
     rig = Rig(cfg)
     try:

@@ -48,7 +48,7 @@ class FailingRecv(Transport):
 @pytest.mark.parametrize("clock", ["lockstep", "wall"])
 def test_watchdog_cuts_torque_although_every_receive_raises(clock: str) -> None:
     """Manual clock, no thread: each ``step`` raises, yet the SYNC watchdog trips on time."""
-    cfg = make_config(emulator={"clock": clock, "lockstep_sync_timeout_s": 0.2})
+    cfg = make_config(emulator={"twin": {"kind": "perfect"}, "clock": clock, "lockstep_sync_timeout_s": 0.2})
     rig = Rig(cfg)
     failing = FailingRecv(rig.emu_tp)
     try:
@@ -136,7 +136,8 @@ def test_wall_plant_keeps_pace_while_every_receive_fails() -> None:
     plain sleep between retries computes one idle slice (a few ticks) per failed receive."""
     cfg = make_config(
         bus={"sync_timeout_cycles": 1000},  # 1 s of the manual clock: no trip during the 0.2 s below
-        emulator={"clock": "wall"},
+        # The perfect twin's cheaper ticks (no friction, ideal motor): the count below still grows with host load.
+        emulator={"twin": {"kind": "perfect"}, "clock": "wall"},
     )
     rig = Rig(cfg)
     failing = FailingRecv(rig.emu_tp)

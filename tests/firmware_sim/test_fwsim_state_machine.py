@@ -95,7 +95,7 @@ def test_statusword_bits_in_operation_enabled(rig: Rig) -> None:
 
 
 def test_torque_only_in_operation_enabled_and_cst() -> None:
-    rig = Rig(make_config(emulator={"hold_until_enabled": False}))
+    rig = Rig(make_config(emulator={"twin": {"kind": "perfect"}, "hold_until_enabled": False}))
     try:
         rig.nmt(NmtCommand.START)
         rig.rpdo(0x06, 500)

@@ -88,7 +88,10 @@ def test_tiny_current_limit_delivers_little_and_0x6077_says_so(clock: str) -> No
     """``emulator.motor.current_limit: 5`` (5 A · 1 N·m/A = 5 N·m): 40 N·m commanded, 5 N·m delivered,
     and the torque actual value reports the 5 N·m (50 ‰), not the command."""
     rig = Rig(
-        make_config(bus={"rpdo_timeout_cycles": 1000}, emulator={"clock": clock, "motor": {"current_limit": 5.0}})
+        make_config(
+            bus={"rpdo_timeout_cycles": 1000},
+            emulator={"twin": {"kind": "perfect"}, "clock": clock, "motor": {"current_limit": 5.0}},
+        )
     )
     try:
         rig.enable()
@@ -121,7 +124,7 @@ def test_wild_torque_actual_injected_at_its_time(clock: str) -> None:
     from plant time 5 ms on; the torque applied to the plant (truth) stays the 40 N·m commanded."""
     cfg = make_config(
         bus={"rpdo_timeout_cycles": 1000},
-        emulator={"clock": clock, "faults": {"torque_actual_at": 0.005}},
+        emulator={"twin": {"kind": "perfect"}, "clock": clock, "faults": {"torque_actual_at": 0.005}},
     )
     rig = Rig(cfg)
     try:

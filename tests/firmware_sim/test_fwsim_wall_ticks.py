@@ -27,6 +27,7 @@ def _wall_config() -> AcrobotConfig:
     return make_config(
         bus={"rpdo_timeout_cycles": 1000, "sync_timeout_cycles": 1000},
         emulator={
+            "twin": {"kind": "perfect"},
             "clock": "wall",
             "plant": plant,
             "initial": {"theta_p": 0.1, "theta_a": -0.2},

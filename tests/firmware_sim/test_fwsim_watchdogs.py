@@ -31,7 +31,12 @@ def test_rpdo_timeout_fires_after_configured_cycles_and_ramps_torque(option: int
     rig = Rig(
         make_config(
             bus={"rpdo_timeout_cycles": n},
-            emulator={"abort_connection_option": option, "quick_stop_option": 2, "stop_ramp_cycles": ramp},
+            emulator={
+                "twin": {"kind": "perfect"},
+                "abort_connection_option": option,
+                "quick_stop_option": 2,
+                "stop_ramp_cycles": ramp,
+            },
         )
     )
     try:

@@ -4,6 +4,9 @@ The client (the ``websockets`` package, no Foxglove code) connects to the server
 built-in emulator, checks ``serverInfo`` and ``advertise`` (the advertised channels and schemas are the log's),
 subscribes, decodes binary message-data frames (opcode 0x01: subscription id u32, log time u64, payload) and
 compares each payload with the message the MCAP log holds at the same log time: the view shows what is logged.
+
+The server runs in the recorder's writer process: the control process never loads the SDK, and a client that
+subscribes and then stops reading costs the log nothing (the writer still drains, writes and closes in time).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import queue
+import socket
 import struct
 import subprocess
 import sys
@@ -41,16 +45,16 @@ HEADER = struct.Struct("<BIQ")
 pytestmark = pytest.mark.timeout(180)
 
 
+_OVERRIDES: dict[str, Any] = {
+    "runtime": {"scheduling": {"realtime": False}},
+    "bus": {"heartbeat_consumer_ms": 3000},
+    "emulator": {"lockstep_sync_timeout_s": 3.0},
+}
+
+
 def _cfg(**runtime: Any) -> AcrobotConfig:
     cfg = load_config(REPO / "configs" / "paper.yaml")
-    return with_overrides(
-        cfg,
-        {
-            "runtime": {"scheduling": {"realtime": False}, **runtime},
-            "bus": {"heartbeat_consumer_ms": 3000},
-            "emulator": {"lockstep_sync_timeout_s": 3.0},
-        },
-    )
+    return with_overrides(cfg, _OVERRIDES | {"runtime": _OVERRIDES["runtime"] | runtime})
 
 
 class RunInThread:
@@ -150,7 +154,7 @@ def test_live_view_serves_the_logged_topics_to_a_websocket_client(tmp_path: Path
         outcome = run.finish()
     assert outcome.exit_code == 0, outcome.message
     assert outcome.live is not None and outcome.live.published >= len(received)
-    assert outcome.live.dropped == 0
+    assert outcome.recorder is not None and outcome.live.queued == outcome.recorder.written
 
     channels, logged = _log_messages(path)
     # Every channel of the log is advertised, with the log's schema name, encoding and bytes; nothing else is.
@@ -179,21 +183,107 @@ def test_live_view_serves_the_logged_topics_to_a_websocket_client(tmp_path: Path
     assert times[-1] - times[0] >= 40 * round(1e9 / cfg.bus.cycle_rate)
 
 
-def test_publish_never_blocks_and_counts_every_record() -> None:
-    """A full ring refuses (counted), a closed server refuses (counted): queued + dropped is what was handed."""
-    server = LiveServer(LiveAddress("127.0.0.1", 0), topics.channel_table([topics.STATE]), 0, capacity=4)
-    n = 5000
+# Runs a short --live lockstep run in a fresh interpreter and reports what the control process loaded: this
+# pytest process may hold the SDK already (other tests start servers in it), a fresh one has only the run's.
+_PROBE = r"""
+import json, sys, threading
+from pathlib import Path
+from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.config import load_config
+from acrobot_hil.live import LiveAddress
+from acrobot_hil.runtime.service import RunOptions, run_service
+cfg = with_overrides(load_config(Path(sys.argv[1]) / "configs" / "paper.yaml"), json.loads(sys.argv[3]))
+lines = []
+opts = RunOptions(out=Path(sys.argv[2]), show_status=False, live=LiveAddress("127.0.0.1", 0))
+out = run_service(cfg, opts, echo=lines.append)
+print(json.dumps({
+    "exit": out.exit_code,
+    "sdk_modules": sorted(m for m in sys.modules if m == "foxglove" or m.startswith("foxglove.")),
+    "threads": sorted(t.name for t in threading.enumerate()),
+    "live_line": [l for l in lines if l.startswith("live: ")],
+    "live_queued": out.live.queued if out.live else None,
+    "written": out.recorder.written if out.recorder else None,
+}))
+"""
+
+
+def test_the_control_process_never_loads_the_sdk(tmp_path: Path) -> None:
+    """The loop pays nothing for --live: no SDK, no publisher thread, in the process that runs the loop."""
+    overrides = _OVERRIDES | {"runtime": _OVERRIDES["runtime"] | {"duration": 0.3}}
+    res = subprocess.run(
+        [sys.executable, "-c", _PROBE, str(REPO), str(tmp_path / "run.mcap"), json.dumps(overrides)],
+        capture_output=True,
+        text=True,
+        timeout=150,
+        check=False,
+    )
+    assert res.returncode == 0, res.stderr[-2000:]
+    got = json.loads(res.stdout.strip().splitlines()[-1])
+    assert got["exit"] == 0
+    assert got["live_line"] and got["live_line"][0].startswith("live: ws://127.0.0.1:")
+    assert got["sdk_modules"] == [], got["sdk_modules"]
+    assert got["threads"] == ["MainThread"], got["threads"]  # after the run: nothing of the view left behind
+    # Every record the log got was offered to the view (in the writer process), none went missing on the way.
+    assert got["written"] > 0 and got["live_queued"] == got["written"]
+
+
+def test_a_client_that_stops_reading_costs_the_log_nothing(tmp_path: Path) -> None:
+    """Subscribe to every channel, then never read again (a tiny receive buffer: the server's sends back up
+    at once). The run still ends, the writer drains the ring into the log and closes the file in time, and
+    every record was offered to the view: the stalled client is the SDK's problem (it drops for it)."""
+    path = tmp_path / "run.mcap"
+    run = RunInThread(_cfg(duration=4.0), path)
+    sock: socket.socket | None = None
     try:
-        for i in range(n):
-            server.publish(topics.STATE, i * 1e-3, {"theta_p": 0.0})
+        url = run.url()
+        host, port = url.removeprefix("ws://").rsplit(":", 1)
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: fixes the window
+        sock.connect((host, int(port)))
+        with ws_client.connect(
+            url,
+            sock=sock,
+            subprotocols=SUBPROTOCOLS,
+            open_timeout=10,
+            close_timeout=1,
+            max_size=None,
+            ping_interval=None,  # no keepalive: its timeout would end the stall after ~40 s and hide a hang
+        ) as ws:
+            deadline = time.monotonic() + 60.0
+            _recv_json(ws, "serverInfo", deadline)
+            channels = _recv_json(ws, "advertise", deadline)["channels"]
+            subs = [{"id": i, "channelId": c["id"]} for i, c in enumerate(channels)]
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            # From here on the client reads nothing until the run is over.
+            run.thread.join(150.0)
+            assert not run.thread.is_alive(), "run did not end with a stalled client"
+            outcome = run.outcome
     finally:
-        stats = server.close()
-    server.publish(topics.STATE, 0.0, {"theta_p": 0.0})  # after close: refused, counted
-    after = server.stats
-    assert stats.queued + stats.dropped == n
-    assert after.dropped == stats.dropped + 1
-    # No client subscribed: every queued record was discarded before it was encoded, none was sent.
-    assert stats.published == 0 and stats.unsubscribed == stats.queued
+        if run.thread.is_alive():
+            run.finish()
+        if sock is not None:
+            sock.close()
+    assert outcome is not None and outcome.exit_code == 0, outcome and outcome.message
+    rec, live = outcome.recorder, outcome.live
+    assert rec is not None and live is not None
+    assert rec.error is None, rec.error  # the writer finished the file: the view never held it
+    assert rec.written == rec.queued and rec.written > 10 * 4000  # 4 s at 1 kHz, ~11 records a cycle
+    assert live.queued == rec.written and live.published > 0  # it was subscribed, and it was fed
+    assert live.encode_errors == 0
+
+
+def test_live_server_counts_what_nobody_asked_for() -> None:
+    """Records on a topic with no subscriber, or on one the server does not serve, are counted, never raised."""
+    server = LiveServer(LiveAddress("127.0.0.1", 0), topics.channel_table([topics.STATE]))
+    try:
+        for i in range(100):
+            server.log(topics.STATE, i * 1_000_000, b'{"theta_p":0.0}')
+        server.log(topics.COM, 0, b"{}")  # not served
+        server.log("/no/such/topic", 0, b"{}")
+    finally:
+        counts = server.close()
+    assert server.close() == counts  # idempotent
+    assert counts == {"queued": 102, "published": 0, "unsubscribed": 102, "encode_errors": 0}
 
 
 @pytest.mark.parametrize(
@@ -240,7 +330,7 @@ def test_cli_address_without_live_is_refused(tmp_path: Path) -> None:
 
 
 def test_cli_port_in_use_is_one_line_and_writes_nothing(tmp_path: Path) -> None:
-    holder = LiveServer(LiveAddress("127.0.0.1", 0), topics.channel_table([topics.STATE]), 0)
+    holder = LiveServer(LiveAddress("127.0.0.1", 0), topics.channel_table([topics.STATE]))
     try:
         out = tmp_path / "x.mcap"
         res = _cli("run", "--live", f"127.0.0.1:{holder.port}", "--out", str(out), "--duration", "0.1")

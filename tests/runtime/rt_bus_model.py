@@ -18,6 +18,9 @@ from acrobot_hil.dynamics import AcrobotModel, JointState, advance
 
 def bus_reference(cfg: AcrobotConfig, cycles: int) -> list[tuple[JointState, float]]:
     """(true state at SYNC k, torque applied over the cycle ending at SYNC k+1) for k < cycles."""
+    # This reference has no twin, no firmware velocity and no estimator: refuse a config it does not model.
+    assert cfg.emulator.twin.kind == "perfect", "bus_reference models the perfect twin only"
+    assert cfg.estimator.kind == "none", "bus_reference hands the measurement to the law as is"
     sc = Scaling.from_bus(cfg.bus)
     plant = AcrobotModel.from_params(cfg.emulator.plant or cfg.plant)
     ini = cfg.emulator.initial or cfg.sim.initial

@@ -18,6 +18,20 @@ CALM_BUS = {"heartbeat_consumer_ms": 3000}
 CALM_EMU = {"lockstep_sync_timeout_s": 3.0}
 
 
+# The bit-for-bit bus references (rt_bus_model, test_disturbance, test_mpc_service) model the
+# perfect twin seen through the encoders, with the measurement handed to the law as is: the
+# realistic twin (docs/twin.md) and the Kalman stage are effects they deliberately leave out.
+PERFECT: dict[str, Any] = {"emulator": {"twin": {"kind": "perfect"}}, "estimator": {"kind": "none"}}
+
+
+def perfect_paper_config(calm: bool = True, **sections: Any) -> AcrobotConfig:
+    """``paper_config`` on the perfect twin with no estimator: what the bus reference models."""
+    merged: dict[str, Any] = {k: dict(v) for k, v in PERFECT.items()}
+    for key, value in sections.items():
+        merged[key] = {**merged.get(key, {}), **value}
+    return paper_config(calm, **merged)
+
+
 def paper_config(calm: bool = True, **sections: Any) -> AcrobotConfig:
     """configs/paper.yaml with nested overrides; real-time setup off (tests share the process)."""
     cfg = load_config(REPO / "configs" / "paper.yaml")

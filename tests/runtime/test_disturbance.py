@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rt_helpers import paper_config, run
+from rt_helpers import perfect_paper_config, run
 
 from acrobot_hil.canopen.scaling import Scaling
 from acrobot_hil.config import AcrobotConfig
@@ -50,7 +50,7 @@ def _reference(cfg: AcrobotConfig, cycles: int) -> np.ndarray:
 
 
 def test_fig4_push_over_the_bus(tmp_path: Path) -> None:
-    cfg = paper_config(runtime={"duration": DURATION})
+    cfg = perfect_paper_config(runtime={"duration": DURATION})
     sim: dict[str, Any] = {"initial": {"theta_p": 0.0, "theta_a": 0.0}, "disturbances": [FIG4_FORCE.model_dump()]}
     cfg = cfg.model_validate({**cfg.model_dump(), "sim": {**cfg.sim.model_dump(), **sim}})
     out, logs = run(cfg, tmp_path / "run.mcap")

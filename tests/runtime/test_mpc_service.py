@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from rt_helpers import paper_config, run
+from rt_helpers import paper_config, perfect_paper_config, run
 from test_disturbance import _reference
 
 from acrobot_hil.config import AcrobotConfig
@@ -27,11 +27,11 @@ from acrobot_hil.sim.paper import FIG4_FORCE
 LIMIT = 150.0  # N·m: the bound under which the linear laws lose the Fig. 4 push
 
 
-def _mpc_config(**sections: Any) -> AcrobotConfig:
+def _mpc_config(perfect: bool = False, **sections: Any) -> AcrobotConfig:
     sections.setdefault("limits", {})["torque"] = LIMIT
     ctl = sections.setdefault("controller", {})
     ctl["kind"] = "mpc"
-    return paper_config(**sections)
+    return (perfect_paper_config if perfect else paper_config)(**sections)
 
 
 def _fig4(cfg: AcrobotConfig) -> AcrobotConfig:
@@ -51,7 +51,7 @@ def _mpc_threads() -> set[threading.Thread]:
 @pytest.mark.slow
 def test_fig4_push_over_the_bus_recovers_and_is_the_bus_model_bit_for_bit(tmp_path: Path) -> None:
     duration = 8.0  # the offline run settles at 5.15 s
-    cfg = _fig4(_mpc_config(runtime={"duration": duration, "log_frames": False}))
+    cfg = _fig4(_mpc_config(perfect=True, runtime={"duration": duration, "log_frames": False}))
     assert cfg.controller.mpc.solve == "auto"
     out, logs = run(cfg, tmp_path / "run.mcap")
     assert out.exit_code == EXIT_OK, out.message

@@ -18,6 +18,7 @@ from rt_helpers import paper_config, run
 from test_boot import Capture
 
 from acrobot_hil.bus import Transport
+from acrobot_hil.bus.wirebus import WireBus
 from acrobot_hil.canopen import Obj, State
 from acrobot_hil.canopen.sdo import download_expedited
 from acrobot_hil.runtime.scheduling import sleep_until
@@ -122,7 +123,9 @@ class ForeignWriter(Capture):
         frame = download_expedited(Obj.MAX_TORQUE, 0, struct.pack("<H", self.value))
 
         def writer() -> None:
-            bus = can.Bus(interface="virtual", channel=channel)
+            # The same kind of bus as the emulator's: acrobot-wire (bus.wire_time), else python-can's virtual.
+            wired = isinstance(transport.bus, WireBus)  # type: ignore[attr-defined]
+            bus = can.Bus(interface="acrobot-wire" if wired else "virtual", channel=channel, bitrate=cfg.bus.bitrate)
             try:
                 seen, deadline = 0, time.monotonic() + 60.0
                 while seen < self.after and time.monotonic() < deadline:

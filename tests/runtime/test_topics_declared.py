@@ -36,10 +36,10 @@ def declared_and_written(path: Path) -> tuple[set[str], dict[str, int]]:
     return declared, written
 
 
-def _cfg(kind: str, estimator: str = "none", **runtime: Any) -> AcrobotConfig:
+def _cfg(kind: str, estimator: str = "none", twin: str = "realistic", **runtime: Any) -> AcrobotConfig:
     sections: dict[str, Any] = {"controller": {"kind": kind}, "runtime": {"duration": 0.2, **runtime}}
-    if estimator != "none":
-        sections["estimator"] = {"kind": estimator}
+    sections["emulator"] = {"twin": {"kind": twin}}
+    sections["estimator"] = {"kind": estimator}  # explicit: paper.yaml's own default is kalman
     if kind == "mpc":
         sections["limits"] = {"torque": 150.0}
     return paper_config(**sections)
@@ -100,7 +100,9 @@ def test_com_is_the_logged_state_for_a_law_without_a_virtual_input(tmp_path: Pat
 
 
 def test_kalman_estimate_is_logged_beside_the_measurement(tmp_path: Path) -> None:
-    out, logs = run(_cfg("lqr", "kalman", duration=0.5), tmp_path / "run.mcap")
+    # Perfect twin: the few-milliradian bound below was set there. On the realistic twin (1 % model
+    # error, friction) the filter's angles lag the encoder by up to 5.2 mrad in the Fig. 3 transient.
+    out, logs = run(_cfg("lqr", "kalman", twin="perfect", duration=0.5), tmp_path / "run.mcap")
     assert out.exit_code == 0, out.message
     est = [(t, m) for t, m in logs[topics.ESTIMATE] if m["source"] == "kalman" and "theta_p" in m]
     state = dict(logs[topics.STATE])

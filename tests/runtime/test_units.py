@@ -201,13 +201,14 @@ def test_plausibility_is_judged_over_the_time_since_the_last_accepted_sample() -
     # A link turning at 20 rad/s moves 0.1 rad in 5 ms. After four samples were lost, the next one
     # is 5 cycles on: it must be accepted, or every later sample is rejected while the last torque is held.
     loop = _loop_for_plausibility()
+    sampler = loop.sampler
     T, w = loop.period, 20.0
-    assert loop.max_step < w * 5 * T  # one period's tolerance would reject it
-    loop._prev, loop._prev_cycle = JointState(0.0, 0.0, 0.0, w), 100
-    assert loop._plausible(JointState(0.0, w * 5 * T, 0.0, w), 105)
-    assert loop.glitches == 0
+    assert sampler.max_step < w * 5 * T  # one period's tolerance would reject it
+    sampler._prev, sampler._prev_cycle = JointState(0.0, 0.0, 0.0, w), 100
+    assert sampler.plausible(JointState(0.0, w * 5 * T, 0.0, w), 105)
+    assert sampler.glitches == 0
     # A genuine glitch (a jump its rate does not explain) is still caught right after a gap.
-    assert not loop._plausible(JointState(0.5, w * 5 * T, 0.0, w), 105)
-    assert loop.glitches == 1
+    assert not sampler.plausible(JointState(0.5, w * 5 * T, 0.0, w), 105)
+    assert sampler.glitches == 1
     reason = loop.safety.events[-1].reason
     assert loop.safety.events[-1].kind == "encoder_glitch" and "in 5 cycles" in reason

@@ -28,7 +28,13 @@ class Recording(Controller):
 
 
 def cfg_with(**sim: object) -> AcrobotConfig:
-    return parse_config({"sim": {"duration": 0.05, "step": 1e-4, "control_rate": 1000.0, **sim}})
+    """The perfect twin: these tests pin the simulator's own timing against references on ``cfg.plant``."""
+    return parse_config(
+        {
+            "sim": {"duration": 0.05, "step": 1e-4, "control_rate": 1000.0, **sim},
+            "emulator": {"twin": {"kind": "perfect"}},
+        }
+    )
 
 
 def test_controller_sampled_at_control_rate_with_zero_order_hold() -> None:
@@ -97,8 +103,9 @@ def test_tip_force_schedule_is_half_open_and_additive() -> None:
     assert tip_force_at(sched, 2.0) == (0.0, 2.0)
 
 
-def test_upright_check_wraps_full_turns() -> None:
-    assert is_upright(JointState(0.0, 2 * math.pi, 0.0, 0.0))
+def test_upright_check_wraps_theta_p_but_not_theta_a() -> None:
+    assert is_upright(JointState(2 * math.pi, 0.0, 0.0, 0.0))  # the base link over the top: upright again
+    assert not is_upright(JointState(0.0, 2 * math.pi, 0.0, 0.0))  # a full elbow turn is a failure
     assert not is_upright(JointState(0.0, math.radians(3), 0.0, 0.0))
     assert not is_upright(JointState(0.0, 0.0, 0.0, 0.2))
 

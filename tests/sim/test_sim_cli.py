@@ -49,6 +49,7 @@ def test_sim_writes_one_self_describing_mcap(tmp_path: Path) -> None:
     )
     assert res.returncode == 0, res.stderr
     assert "controller: lqr" in res.stdout
+    assert "true plant: realistic twin" in res.stdout  # the default: the plant `run`'s emulator simulates
     assert "peak |tau_a|" in res.stdout
     with out.open("rb") as f:
         reader = make_reader(f)
@@ -75,7 +76,11 @@ def test_sim_writes_one_self_describing_mcap(tmp_path: Path) -> None:
     assert recorded.controller.kind == "lqr"
     assert recorded.sim.duration == 1.5
     assert meta["run"]["command"] == "sim"
-    assert first_state is not None and first_state["theta_p"] == pytest.approx(math.radians(10))
+    # The log holds what the controller saw: with the default (realistic) twin, θ_p as the 65536-count encoder
+    # reads it, within half a count of the start and not the exact start.
+    assert first_state is not None
+    assert abs(first_state["theta_p"] - math.radians(10)) <= math.pi / recorded.bus.encoder_counts_per_rev
+    assert first_state["theta_p"] != math.radians(10)
     assert t0 == int(meta["run"]["start_ns"])
 
 

@@ -33,6 +33,7 @@ def experiment_config(tmp: Path, name: str, **sysid: float) -> Path:
             "coulomb_smoothing": 0.01,
         },
     }
+    raw["emulator"] = {"plant": raw["plant"]}  # the TRUE plant, not the realistic twin built from it
     raw["controller"]["sysid"].update(sysid)
     raw["sim"]["duration"] = 20.0
     path = tmp / name

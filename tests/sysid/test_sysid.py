@@ -55,8 +55,12 @@ def experiment(cfg: AcrobotConfig, plant: PlantParams, settings: ExcitationSetti
             "torque_saturation": False,
         }
     )
+    # The hidden plant is the TRUE plant (emulator.plant), not the realistic twin built from it.
+    emulator = cfg.emulator.model_copy(update={"plant": plant})
     res = simulate(
-        cfg.model_copy(update={"plant": plant, "sim": sim}), MultisineExcitation(settings), divergence_angle=1e9
+        cfg.model_copy(update={"plant": plant, "sim": sim, "emulator": emulator}),
+        MultisineExcitation(settings),
+        divergence_angle=1e9,
     )
     col = lambda f: np.array([f(s) for s in res.samples])  # noqa: E731
     return Record(

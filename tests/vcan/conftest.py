@@ -1,7 +1,7 @@
 """Fixtures for the `-m vcan` suite: a real SocketCAN vcan interface, or a skip with the reason.
 
 Run it with `scripts/vcan/run-tests.sh` (native where vcan exists, else inside the CI VM) or
-natively on a lab machine with `.venv/bin/pytest -m vcan tests/vcan` (see README).
+natively on a lab machine with `.venv/bin/pytest -m vcan tests/vcan` (see docs/vcan-ci.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Small self-contained simulations written to real MCAP logs (tests and benchmarks).
+"""Small self-contained simulations written to real MCAP logs (the analysis tests' fixtures).
 
 Independent of the simulator and controllers elsewhere in the project on
 purpose: the analysis and audit are tested against logs whose content is known

@@ -1,0 +1,1 @@
+"""The one closed-loop core: plant step, measurement pipeline, actuation pipeline (scalar or batch via ``xp``)."""

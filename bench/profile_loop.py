@@ -1,0 +1,219 @@
+"""Where the host's share of a cycle goes: last TPDO in → RPDO out, phase by phase.
+
+    .venv/bin/python bench/profile_loop.py                       # lockstep, built-in emulator, 5 s, logging on
+    .venv/bin/python bench/profile_loop.py --pacing wall --duration 10
+    .venv/bin/python bench/profile_loop.py --cprofile out.prof   # plus cProfile of the whole loop
+
+The real service (``run_service``, the paper config, the MCAP recorder on, the realistic twin as
+``configs/paper.yaml`` sets it up) runs with each phase of the loop's path between the last TPDO and the
+RPDO wrapped in a ``perf_counter_ns`` pair. The wrappers cost time themselves (``probe_overhead_ns``, measured
+on an empty wrapped call, is reported and NOT subtracted). Phases, in the order they run:
+
+* ``tail``: the rest of the TPDO wait after the last TPDO was routed (the loop's all-fresh test);
+* ``tpdo_end``, ``heartbeat``: the comm monitors' per-cycle close (TpdoWatch.end_cycle, HeartbeatWatch.check);
+* ``decode``: counts → SI, plausibility, the statusword;
+* ``policy``: the whole ``CyclePolicy.step``, and inside it ``tracking``, ``envelope``, ``controller``, ``clamp``;
+* ``encode``: the RPDO frame; ``send``: ``Transport.send`` of it, taps included.
+
+``host`` is the loop's own figure (``CycleStats``: last TPDO in → RPDO out). Percentiles over cycles
+with all TPDOs. Lockstep gives the same code path as the wall clock, without the host's wake-ups.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.config import load_config
+from acrobot_hil.runtime import loop as loop_module
+from acrobot_hil.runtime.service import RunOptions, run_service
+
+REPO = Path(__file__).resolve().parents[1]
+PHASES: tuple[str, ...] = (
+    "tail",
+    "tpdo_end",
+    "heartbeat",
+    "decode",
+    "policy",
+    "tracking",
+    "envelope",
+    "controller",
+    "clamp",
+)
+PHASES += ("encode", "send")
+
+
+class Probe:
+    def __init__(self) -> None:
+        self.t: dict[str, list[int]] = {p: [] for p in PHASES}
+        self.read_start = 0
+
+    def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        out = self.t[name]
+        clock = time.perf_counter_ns
+
+        def timed(*a: Any, **kw: Any) -> Any:
+            t0 = clock()
+            r = fn(*a, **kw)
+            out.append(clock() - t0)
+            return r
+
+        return timed
+
+
+def overhead_ns() -> float:
+    p = Probe()
+    f = p.wrap("tail", lambda: None)
+    for _ in range(20000):
+        f()
+    return float(np.median(p.t["tail"]))
+
+
+def instrument(loop: Any, probe: Probe) -> None:
+    s, pol = loop.sampler, loop.policy
+    # The sampler's own references only (the router keeps the unwrapped monitors for its per-frame calls).
+    s.tpdo = _Wrapped(s.tpdo, "end_cycle", probe.wrap("tpdo_end", s.tpdo.end_cycle))
+    s.heartbeat = _Wrapped(s.heartbeat, "check", probe.wrap("heartbeat", s.heartbeat.check))
+    s._decode = probe.wrap("decode", s._decode)
+    receive = s._receive_tpdos
+    clock = time.perf_counter_ns
+    mono = time.monotonic_ns
+
+    def receive_tpdos(t_sync: int) -> None:
+        receive(t_sync)
+        if s.t_tpdos_in >= 0:  # from the last TPDO's arrival to the wait's end (monotonic, as t_tpdos_in)
+            probe.t["tail"].append(mono() - s.t_tpdos_in)
+
+    s._receive_tpdos = receive_tpdos
+    pol.step = probe.wrap("policy", pol.step)
+    if pol.tracking is not None:
+        pol.tracking = _Wrapped(pol.tracking, "check", probe.wrap("tracking", pol.tracking.check))
+    pol.envelope = _Wrapped(pol.envelope, "check", probe.wrap("envelope", pol.envelope.check))
+    pol.controller = _Wrapped(pol.controller, "torque", probe.wrap("controller", pol.controller.torque))
+    pol.guard = _Wrapped(pol.guard, "apply", probe.wrap("clamp", pol.guard.apply))
+    loop.rpdo = _Wrapped(loop.rpdo, "payload", probe.wrap("encode", loop.rpdo.payload))
+    tp = loop.transport
+    send = tp.send
+    rpdo_id = loop.layout.drive_rpdo1.cob_id
+    out = probe.t["send"]
+
+    def timed_send(msg: Any) -> None:
+        t0 = clock()
+        send(msg)
+        if msg.arbitration_id == rpdo_id:
+            out.append(clock() - t0)
+
+    tp.send = timed_send
+
+
+class _Wrapped:
+    """Forward everything to ``inner`` except one method (slots classes cannot take a patched method)."""
+
+    def __init__(self, inner: Any, name: str, fn: Callable[..., Any]) -> None:
+        self._inner, self._name, self._fn = inner, name, fn
+
+    def __getattr__(self, attr: str) -> Any:
+        return self._fn if attr == self._name else getattr(self._inner, attr)
+
+
+# Phases between the last TPDO and the RPDO; the others run after the RPDO (measured, not in the host share).
+BEFORE_RPDO = ("tail", "tpdo_end", "decode", "policy", "envelope", "controller", "clamp", "encode", "send")
+
+
+def one_run(args: argparse.Namespace, probe: Probe, path: Path) -> Any:
+    cfg = load_config(REPO / "configs" / "paper.yaml")
+    overrides: dict[str, Any] = {
+        "runtime": {"pacing": args.pacing, "duration": args.duration, "scheduling": {"realtime": False}},
+        "emulator": {"clock": args.pacing},
+        "bus": {"heartbeat_consumer_ms": 3000},
+    }
+    if args.estimator is not None:
+        overrides["estimator"] = {"kind": args.estimator}
+    cfg = with_overrides(cfg, overrides)
+    real_run = loop_module.CyclicLoop.run
+
+    def run(self: Any) -> Any:
+        if not args.no_probes:
+            instrument(self, probe)
+        if args.cprofile is None:
+            return real_run(self)
+        prof = cProfile.Profile()
+        try:
+            return prof.runcall(real_run, self)
+        finally:
+            prof.dump_stats(str(args.cprofile))
+
+    loop_module.CyclicLoop.run = run  # type: ignore[method-assign]
+    try:
+        return run_service(cfg, RunOptions(out=path, show_status=False), echo=lambda _l: None)
+    finally:
+        loop_module.CyclicLoop.run = real_run  # type: ignore[method-assign]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--pacing", choices=["lockstep", "wall"], default="lockstep")
+    ap.add_argument("--duration", type=float, default=5.0)
+    ap.add_argument("--no-probes", action="store_true", help="only the loop's own host figure, no wrappers")
+    ap.add_argument("--estimator", choices=["none", "kalman"], default=None, help="override estimator.kind")
+    ap.add_argument("--repeats", type=int, default=1, help="runs; host figures are medians over them")
+    ap.add_argument("--cprofile", type=Path, default=None)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    if not (0 < args.duration <= 600 and 1 <= args.repeats <= 20):
+        print("error: --duration must be in (0, 600] s and --repeats in 1..20", file=sys.stderr)
+        return 2
+    probe = Probe()
+    out_dir = REPO / "bench" / "out"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    p50s, p99s, cycles = [], [], 0
+    for _ in range(args.repeats):
+        outcome = one_run(args, probe, out_dir / "profile_loop.mcap")
+        if outcome.result is None:
+            print(f"error: the run did not reach the loop: {outcome.message}", file=sys.stderr)
+            return 1
+        host = outcome.result.stats.host_s() * 1e6
+        host = host[np.isfinite(host)]
+        p50s.append(float(np.percentile(host, 50)))
+        p99s.append(float(np.percentile(host, 99)))
+        cycles += outcome.result.cycles
+    result: dict[str, Any] = {
+        "pacing": args.pacing,
+        "estimator": args.estimator or "paper.yaml",
+        "repeats": args.repeats,
+        "cycles": cycles,
+        "probes": not args.no_probes,
+        "probe_overhead_ns": overhead_ns(),
+        "host_p50_us": float(np.median(p50s)),
+        "host_p99_us": float(np.median(p99s)),
+        "phases_us": {},
+    }
+    print(
+        f"{args.pacing}, estimator {result['estimator']}, {args.repeats} × {args.duration:g} s, {cycles} cycles; "
+        f"host share (last TPDO in → RPDO out) p50 {result['host_p50_us']:.1f} µs, p99 {result['host_p99_us']:.1f} µs"
+        + ("" if args.no_probes else f" (probes on, ~{result['probe_overhead_ns']:.0f} ns each)")
+    )
+    for name in PHASES:
+        v = np.asarray(probe.t[name], dtype=float) / 1e3
+        if v.size:
+            where = "before RPDO" if name in BEFORE_RPDO else "after RPDO"
+            result["phases_us"][name] = {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99))}
+            print(f"  {name:10s} p50 {np.percentile(v, 50):6.2f} µs  p99 {np.percentile(v, 99):6.2f} µs  {where}")
+    if args.json is not None:
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
