@@ -3,8 +3,9 @@
     .venv/bin/python bench/bench_live.py                       # 1 kHz, 4 s runs, 5 interleaved repeats
     .venv/bin/python bench/bench_live.py --repeats 9 --duration 10 --json out.json
 
-Each repeat is three wall-clock runs on the built-in emulator (in process, virtual bus, recorder on, CAN frames
-logged), all from one config object (same seed, same everything): two without the live view ("off", "off2")
+Each repeat is three wall-clock runs against the emulator in its own process behind a Unix socket, as
+bench_loop.py runs it (``--emulator thread``: the built-in emulator in the controller's process), recorder on,
+CAN frames logged, all from one config object (same seed, same everything): two without the live view ("off", "off2")
 and one with ``--live`` on a free loopback port and a real client: a separate process speaking the Foxglove
 WebSocket protocol (``websockets``) that subscribes to every advertised channel and reads every message, as a
 Foxglove app would. The order of the three rotates from repeat to repeat (off/live/off2, live/off2/off,
@@ -37,8 +38,9 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_loop import bench_config, run_phase_slots, summarise
+from bench_loop import EmulatorProcess, Plumbing, bench_config, run_phase_slots, summarise
 
+from acrobot_hil.cli.common import with_overrides
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.live import LiveAddress
 from acrobot_hil.recorder.topics import ALL_TOPICS
@@ -121,7 +123,12 @@ KINDS = ("off", "live", "off2")
 
 
 def one_run(
-    cfg: AcrobotConfig, live: bool, out_dir: Path, settle: float = 0.0, topics: list[str] | None = None
+    cfg: AcrobotConfig,
+    live: bool,
+    out_dir: Path,
+    settle: float = 0.0,
+    topics: list[str] | None = None,
+    separate: bool = True,
 ) -> dict[str, Any]:
     # The same pause before every run, whatever its kind (the live run's client is already up and knocking):
     # the previous run's processes have exited by now, and what they left behind settles.
@@ -129,8 +136,17 @@ def one_run(
     client = Client(port, topics) if live else None
     time.sleep(settle)
     path = out_dir / f"{'live' if live else 'off'}-{time.monotonic_ns()}.mcap"
-    opts = RunOptions(out=path, show_status=False, live=LiveAddress("127.0.0.1", port) if live else None)
-    out = run_service(cfg, opts, echo=lambda _l: None)
+    address = LiveAddress("127.0.0.1", port) if live else None
+    child = EmulatorProcess(cfg, Plumbing()) if separate else None
+    if child is not None:  # the emulator in its own process, as bench_loop.py runs it
+        opts = RunOptions(out=path, show_status=False, live=address, interface="loopback", channel=child.channel)
+    else:
+        opts = RunOptions(out=path, show_status=False, live=address)
+    try:
+        out = run_service(cfg, opts, echo=lambda _l: None)
+    finally:
+        if child is not None:
+            child.close()
     seen = client.close() if client is not None else {}
     path.unlink(missing_ok=True)
     if out.result is None:
@@ -164,10 +180,36 @@ def main(argv: list[str] | None = None) -> int:
         help="comma-separated topics the client subscribes to (default: every channel, the worst case)",
     )
     ap.add_argument("--json", type=Path, default=None, help="write the result here too")
+    ap.add_argument(
+        "--emulator",
+        choices=("process", "thread"),
+        default="process",
+        help="process (default): the emulator in its own process behind a Unix socket, as bench_loop.py runs it; "
+        "thread: in the controller's process (two real-time loops share one interpreter: on a 2-core host "
+        "nearly every slot misses, with or without --live)",
+    )
+    ap.add_argument(
+        "--scenario",
+        choices=("fig3", "hanging"),
+        default="fig3",
+        help="fig3 (default): balance from Fig. 3 (bench_loop.py's config); hanging: zero torque, hanging at "
+        "rest, which cannot trip the envelope (--emulator thread only: the emulator process runs bench_loop's "
+        "config)",
+    )
     args = ap.parse_args(argv)
+    if args.scenario == "hanging" and args.emulator == "process":
+        ap.error("--scenario hanging needs --emulator thread (the emulator process starts from Fig. 3)")
     if args.repeats < 1 or not args.duration > 0 or not args.rate > 0 or not args.settle >= 0:
         ap.error("--repeats, --duration and --rate must be positive, --settle not negative")
     cfg = bench_config(args.rate, args.duration, args.realtime)  # one config for every run: same seed
+    if args.scenario == "hanging":
+        # The live view's cost is the records it serves, which do not depend on the law: the same topics and
+        # rates flow at zero torque. Hanging at rest with the envelope measured from there cannot trip.
+        hanging = {"theta_p": 3.141592653589793, "theta_a": 0.0, "omega_p": 0.0, "omega_a": 0.0}
+        cfg = with_overrides(
+            cfg,
+            {"controller": {"kind": "none"}, "limits": {"posture": "hanging"}, "emulator": {"initial": hanging}},
+        )
     wanted = None if args.topics is None else [t.strip() for t in args.topics.split(",") if t.strip()]
     unknown = sorted(set(wanted or ()) - set(ALL_TOPICS))
     if wanted is not None and (not wanted or unknown):
@@ -178,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(args.repeats):
             order = KINDS[i % 3 :] + KINDS[: i % 3]
             for kind in order:
-                row = one_run(cfg, kind == "live", Path(tmp), args.settle, wanted)
+                row = one_run(cfg, kind == "live", Path(tmp), args.settle, wanted, args.emulator == "process")
                 runs[kind].append(row)
                 extra = (
                     f", live sent {row['live_sent']} (no subscriber {row['live_unsubscribed']}), "
