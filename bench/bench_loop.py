@@ -50,8 +50,8 @@ import numpy as np
 
 from acrobot_hil.bus import CanTransport, open_transport
 from acrobot_hil.bus.cycle import layout_bound
-from acrobot_hil.canopen import CONTROLWORD, Command
-from acrobot_hil.canopen.scaling import Scaling
+from acrobot_hil.cia import CONTROLWORD, Command
+from acrobot_hil.cia.scaling import Scaling
 from acrobot_hil.cli.common import with_overrides
 from acrobot_hil.config import AcrobotConfig, load_config
 from acrobot_hil.control import make_controller

@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from acrobot_hil.bus import open_transport
-from acrobot_hil.canopen.sync import SyncCounter
+from acrobot_hil.cia.sync import SyncCounter
 from acrobot_hil.config.runtime import Scheduling
 from acrobot_hil.runtime.kernel_sync import kernel_sync_support, sync_frames
 from acrobot_hil.runtime.pacer import MonotonicClock, Slot, WallPacer

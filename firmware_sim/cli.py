@@ -12,7 +12,7 @@ from typing import Any, NoReturn
 
 from acrobot_hil import __version__, exit_codes
 from acrobot_hil.bus import TransportError, open_transport
-from acrobot_hil.canopen.od import OdError
+from acrobot_hil.cia.od import OdError
 from acrobot_hil.config import ConfigError, load_config, parse_config
 from acrobot_hil.config.defaults import ConfigSource, default_config_source
 from acrobot_hil.config.models import AcrobotConfig

@@ -31,7 +31,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from acrobot_hil.canopen.cia402 import (
+from acrobot_hil.cia.cia402 import (
     SW,
     AbortConnectionOption,
     Command,
@@ -45,13 +45,13 @@ from acrobot_hil.canopen.cia402 import (
     state_bits,
     supported_modes_bits,
 )
-from acrobot_hil.canopen.cob import rpdo_cob_id, tpdo_cob_id
-from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister, emcy_name
-from acrobot_hil.canopen.nmt import heartbeat_consumer_entry
-from acrobot_hil.canopen.od import pdo_entry
-from acrobot_hil.canopen.pdo import COB_ID_INVALID, parse_entry_spec
-from acrobot_hil.canopen.scaling import Scaling
-from acrobot_hil.canopen.sdo import SdoAbortCode
+from acrobot_hil.cia.cob import rpdo_cob_id, tpdo_cob_id
+from acrobot_hil.cia.emcy import EmcyCode, ErrorRegister, emcy_name
+from acrobot_hil.cia.nmt import heartbeat_consumer_entry
+from acrobot_hil.cia.od import pdo_entry
+from acrobot_hil.cia.pdo import COB_ID_INVALID, parse_entry_spec
+from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.sdo import SdoAbortCode
 from acrobot_hil.config.bus import BusConfig
 from acrobot_hil.config.emulator import EmulatorConfig
 from firmware_sim.motor import Motor

@@ -63,7 +63,7 @@ motor: the emulator as it was before the twin, frame for frame.
 Ground truth (always the TRUE state, never the measurement): ``Emulator.truth`` (latest
 ``TruthSample``), the ``on_truth`` callback, and - with ``emulator.truth_frames`` - CAN frames 0x7A0
 (θ_p, θ_a float32 rad), 0x7A1 (ω_p, ω_a float32 rad/s), 0x7A2 (τ applied float32 N·m, ripple
-included, SYNC count uint32), sent after the TPDOs of each SYNC (codec: ``acrobot_hil.canopen.truth``).
+included, SYNC count uint32), sent after the TPDOs of each SYNC (codec: ``acrobot_hil.cia.truth``).
 """
 
 from __future__ import annotations
@@ -79,13 +79,13 @@ from typing import Any
 import can
 
 from acrobot_hil.bus import Transport, TransportError
-from acrobot_hil.canopen import cob
-from acrobot_hil.canopen.cia402 import Obj, State
-from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister
-from acrobot_hil.canopen.nmt import decode_nmt
-from acrobot_hil.canopen.od import load_od
-from acrobot_hil.canopen.sync import decode_sync
-from acrobot_hil.canopen.truth import decode_truth, encode_truth
+from acrobot_hil.cia import cob
+from acrobot_hil.cia.cia402 import Obj, State
+from acrobot_hil.cia.emcy import EmcyCode, ErrorRegister
+from acrobot_hil.cia.nmt import decode_nmt
+from acrobot_hil.cia.od import load_od
+from acrobot_hil.cia.sync import decode_sync
+from acrobot_hil.cia.truth import decode_truth, encode_truth
 from acrobot_hil.config.emulator import emulator_step, sample_substeps, true_plant
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import JointState

@@ -16,10 +16,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from acrobot_hil.canopen.cia402 import Obj
-from acrobot_hil.canopen.cob import tpdo_cob_id
-from acrobot_hil.canopen.od import pdo_entry
-from acrobot_hil.canopen.pdo import COB_ID_INVALID, parse_entry_spec
+from acrobot_hil.cia.cia402 import Obj
+from acrobot_hil.cia.cob import tpdo_cob_id
+from acrobot_hil.cia.od import pdo_entry
+from acrobot_hil.cia.pdo import COB_ID_INVALID, parse_entry_spec
 from acrobot_hil.config.bus import BusConfig
 from firmware_sim.node import Node, SendFn
 from firmware_sim.plant import Plant

@@ -14,9 +14,9 @@ from typing import Any
 
 import can
 
-from acrobot_hil.canopen import cob
-from acrobot_hil.canopen.emcy import EmcyCode, ErrorRegister, emcy_message
-from acrobot_hil.canopen.nmt import (
+from acrobot_hil.cia import cob
+from acrobot_hil.cia.emcy import EmcyCode, ErrorRegister, emcy_message
+from acrobot_hil.cia.nmt import (
     NmtCommand,
     NmtState,
     bootup_message,
@@ -24,8 +24,8 @@ from acrobot_hil.canopen.nmt import (
     decode_heartbeat_consumer_entry,
     heartbeat_message,
 )
-from acrobot_hil.canopen.pdo import COB_ID_INVALID
-from acrobot_hil.canopen.sdo import SdoAbortCode
+from acrobot_hil.cia.pdo import COB_ID_INVALID
+from acrobot_hil.cia.sdo import SdoAbortCode
 from firmware_sim.pdo_config import PdoConfig, PdoRuntime
 from firmware_sim.sdo_server import SdoServer
 from firmware_sim.store import ObjectStore, SdoRefusedError

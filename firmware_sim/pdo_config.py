@@ -15,8 +15,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from acrobot_hil.canopen.pdo import COB_ID_INVALID, DataType, PdoEntry, PdoMap, decode_mapping_value
-from acrobot_hil.canopen.sdo import SdoAbortCode
+from acrobot_hil.cia.pdo import COB_ID_INVALID, DataType, PdoEntry, PdoMap, decode_mapping_value
+from acrobot_hil.cia.sdo import SdoAbortCode
 from firmware_sim.store import ObjectStore, SdoRefusedError, Value
 
 RPDO_COMM, RPDO_MAP, TPDO_COMM, TPDO_MAP = 0x1400, 0x1600, 0x1800, 0x1A00

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from acrobot_hil.canopen import sdo
-from acrobot_hil.canopen.sdo import SdoAbortCode
+from acrobot_hil.cia import sdo
+from acrobot_hil.cia.sdo import SdoAbortCode
 from firmware_sim.store import ObjectStore, SdoRefusedError
 
 

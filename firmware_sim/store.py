@@ -14,7 +14,7 @@ from typing import Any
 
 from canopen import objectdictionary as odmod
 
-from acrobot_hil.canopen.sdo import SdoAbortCode
+from acrobot_hil.cia.sdo import SdoAbortCode
 
 Value = int | float | str | bytes
 

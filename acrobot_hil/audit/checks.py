@@ -60,7 +60,7 @@ import zstandard
 
 from acrobot_hil.audit.emcy import Trip
 from acrobot_hil.audit.emcy import findings as emcy_findings
-from acrobot_hil.canopen import State, decode_statusword
+from acrobot_hil.cia import State, decode_statusword
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel, com_state
 from acrobot_hil.recorder import topics

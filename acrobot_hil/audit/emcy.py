@@ -49,7 +49,7 @@ class Signal:
         if self.code is None:
             return f"EMCY of unknown code ({self.problem})"
         # Imported here: the CANopen package pulls in python-can, which an audit without EMCY never needs.
-        from acrobot_hil.canopen.emcy import emcy_name
+        from acrobot_hil.cia.emcy import emcy_name
 
         return f"EMCY {emcy_name(self.code)} (0x{self.code:04X})"
 
@@ -71,7 +71,7 @@ class EmcyFindings:
 
 def _decode(data: object) -> tuple[int | None, str]:
     """(code, "") or (None, why not) for one logged ``data`` value (hex string)."""
-    from acrobot_hil.canopen.emcy import decode_emcy  # see Signal.what
+    from acrobot_hil.cia.emcy import decode_emcy  # see Signal.what
 
     if data is None:
         return None, "no frame data in the log"

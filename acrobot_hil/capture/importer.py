@@ -1,7 +1,7 @@
 """`acrobot-hil log import`: a CAN capture (python-can's readers) decoded into the topics `run` writes.
 
 Every frame goes to /can/frames. The CANopen traffic is decoded with the project's codec
-(acrobot_hil.canopen) and the PDO layout of the config and its EDS files (runtime.layout):
+(acrobot_hil.cia) and the PDO layout of the config and its EDS files (runtime.layout):
 
 * a SYNC opens a control cycle; the cycle closes at the next SYNC (or the end of the capture);
 * the cycle's TPDOs (drive statusword, positions, velocities, torque; encoder position and
@@ -36,7 +36,8 @@ from typing import Any
 
 import can
 
-from acrobot_hil.canopen import (
+from acrobot_hil.capture.formats import CaptureError, CaptureFormat
+from acrobot_hil.cia import (
     NMT_COB_ID,
     SYNC_COB_ID,
     TRUTH_COB_ID_BASE,
@@ -48,9 +49,8 @@ from acrobot_hil.canopen import (
     decode_sync,
     emcy_name,
 )
-from acrobot_hil.canopen.cia402 import Command, Obj, decode_controlword
-from acrobot_hil.canopen.truth import TRUTH_PAIR, TRUTH_TAU
-from acrobot_hil.capture.formats import CaptureError, CaptureFormat
+from acrobot_hil.cia.cia402 import Command, Obj, decode_controlword
+from acrobot_hil.cia.truth import TRUTH_PAIR, TRUTH_TAU
 from acrobot_hil.command import TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import can
 
-from acrobot_hil.canopen.cia402 import Obj
-from acrobot_hil.canopen.pdo import PdoMap
+from acrobot_hil.cia.cia402 import Obj
+from acrobot_hil.cia.pdo import PdoMap
 from acrobot_hil.command.torque import TorqueScale
 
 

@@ -1,6 +1,6 @@
 """CAN bus and CANopen network settings shared by the controller and the emulator.
 
-Units on the bus are documented in ``acrobot_hil.canopen.scaling``; every value
+Units on the bus are documented in ``acrobot_hil.cia.scaling``; every value
 here is joint-side (the drive applies its own gear and position factor).
 """
 
@@ -12,22 +12,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, PositiveFloat, field_validator, model_validator
 
+from acrobot_hil.cia.pdo import parse_entry_spec
 from acrobot_hil.config.base import StrictModel
-
-
-def parse_entry_spec(spec: str) -> tuple[int, int]:
-    """``"0x6041"`` or ``"0x6041:00"`` (hex) → (index, subindex)."""
-    text = spec.strip()
-    idx_text, _, sub_text = text.partition(":")
-    try:
-        index = int(idx_text, 16)
-        sub = int(sub_text, 16) if sub_text else 0
-    except ValueError:
-        raise ValueError(f"PDO entry {spec!r} is not INDEX[:SUB] in hex, e.g. 0x6041 or 0x6030:01") from None
-    if not (0 <= index <= 0xFFFF and 0 <= sub <= 0xFF):
-        raise ValueError(f"PDO entry {spec!r} out of range")
-    return index, sub
-
 
 NodeId = Annotated[int, Field(ge=1, le=127)]
 PdoSpec = tuple[str, ...]
@@ -132,4 +118,4 @@ class BusConfig(StrictModel):
         configured = self.drive_eds if kind == "drive" else self.encoder_eds
         if configured is not None:
             return Path(configured)
-        return Path(str(resources.files("firmware_sim") / "eds" / f"{kind}.eds"))
+        return Path(str(resources.files("acrobot_hil.cia") / "eds" / f"{kind}.eds"))

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import can
 
 from acrobot_hil.bus import Transport, TransportError
-from acrobot_hil.canopen import (
+from acrobot_hil.cia import (
     COB_ID_INVALID,
     CONTROLWORD,
     Command,

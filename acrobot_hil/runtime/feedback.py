@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 
 import can
 
-from acrobot_hil.canopen import TRUTH_COB_ID_BASE, decode_emcy, decode_heartbeat, emcy_name
-from acrobot_hil.canopen.cia402 import Obj
-from acrobot_hil.canopen.truth import TRUTH_PAIR, TRUTH_TAU  # the one codec, shared with the emulator
+from acrobot_hil.cia import TRUTH_COB_ID_BASE, decode_emcy, decode_heartbeat, emcy_name
+from acrobot_hil.cia.cia402 import Obj
+from acrobot_hil.cia.truth import TRUTH_PAIR, TRUTH_TAU  # the one codec, shared with the emulator
 from acrobot_hil.runtime.layout import BusLayout
 from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, SdoGuard, TpdoWatch
 

@@ -34,9 +34,9 @@ from typing import Any, Protocol
 import can
 
 from acrobot_hil.bus import CanTransport, Transport, TransportError
-from acrobot_hil.canopen import sync_message
-from acrobot_hil.canopen.cob import SYNC_COB_ID
-from acrobot_hil.canopen.sync import SyncCounter
+from acrobot_hil.cia import sync_message
+from acrobot_hil.cia.cob import SYNC_COB_ID
+from acrobot_hil.cia.sync import SyncCounter
 from acrobot_hil.runtime.pacer import LoopClock, Slot, SlotHooks
 
 StartPeriodic = Callable[[Sequence[can.Message], float], Any]  # (frames, period s) → a task with stop()

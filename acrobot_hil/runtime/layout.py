@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from acrobot_hil.canopen import OdError, PdoEntry, PdoMap, load_od, parse_entry_spec, pdo_entry
-from acrobot_hil.canopen.cia402 import Obj
-from acrobot_hil.canopen.cob import Function, cob_id, rpdo_cob_id, tpdo_cob_id
+from acrobot_hil.cia import OdError, PdoEntry, PdoMap, load_od, parse_entry_spec, pdo_entry
+from acrobot_hil.cia.cia402 import Obj
+from acrobot_hil.cia.cob import Function, cob_id, rpdo_cob_id, tpdo_cob_id
 from acrobot_hil.config.bus import BusConfig
 
 

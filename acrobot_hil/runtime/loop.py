@@ -33,9 +33,9 @@ import can
 
 from acrobot_hil.bus import Transport, TransportError
 from acrobot_hil.bus.meter import BusMeter
-from acrobot_hil.canopen import NmtState, Obj, heartbeat_message
-from acrobot_hil.canopen.cob import Function, cob_id
-from acrobot_hil.canopen.sync import SyncCounter
+from acrobot_hil.cia import NmtState, Obj, heartbeat_message
+from acrobot_hil.cia.cob import Function, cob_id
+from acrobot_hil.cia.sync import SyncCounter
 from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller

@@ -26,8 +26,8 @@ from typing import Protocol
 import can
 
 from acrobot_hil.bus import Transport
-from acrobot_hil.canopen import sync_message
-from acrobot_hil.canopen.sync import SyncCounter
+from acrobot_hil.cia import sync_message
+from acrobot_hil.cia.sync import SyncCounter
 from acrobot_hil.runtime.scheduling import sleep_until
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from acrobot_hil.canopen import Obj, State
+from acrobot_hil.cia import Obj, State
 from acrobot_hil.command import TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from acrobot_hil.bus import Transport
-from acrobot_hil.canopen import State, decode_statusword
+from acrobot_hil.cia import State, decode_statusword
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import JointState
 from acrobot_hil.joint import JointConverter, JointScale

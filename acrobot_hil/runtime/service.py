@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from acrobot_hil.bus import WIRE_INTERFACE, Transport, TransportError, open_transport
-from acrobot_hil.canopen import CONTROLWORD, Command, NmtCommand, nmt_message, sync_message
+from acrobot_hil.cia import CONTROLWORD, Command, NmtCommand, nmt_message, sync_message
 from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.config.mpc import resolve_solve

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from enum import Enum
 
-from acrobot_hil.canopen import CONTROLWORD, Command, State
+from acrobot_hil.cia import CONTROLWORD, Command, State
 
 CW_ENABLE = CONTROLWORD[Command.ENABLE_OPERATION]
 CW_QUICK_STOP = CONTROLWORD[Command.QUICK_STOP]

@@ -9,7 +9,7 @@ import pytest
 
 from acrobot_hil.bus.cycle import layout_bound, layout_worst_case, of_frames
 from acrobot_hil.bus.wire import frame_bits
-from acrobot_hil.canopen import sync_message
+from acrobot_hil.cia import sync_message
 from acrobot_hil.cli.common import with_overrides
 from acrobot_hil.config import AcrobotConfig, load_config
 from acrobot_hil.config.bus import BusConfig

@@ -17,9 +17,9 @@ from capture_helpers import REPO, paper_config
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
-from acrobot_hil.canopen import emcy_message, sync_message
 from acrobot_hil.capture import FORMATS, CaptureError, export_log, import_capture
 from acrobot_hil.capture.importer import host_sent
+from acrobot_hil.cia import emcy_message, sync_message
 from acrobot_hil.cli.app import app
 
 

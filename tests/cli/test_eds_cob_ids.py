@@ -11,7 +11,7 @@ from pathlib import Path
 import canopen
 import pytest
 
-EDS = Path(__file__).resolve().parents[2] / "firmware_sim" / "eds"
+EDS = Path(__file__).resolve().parents[2] / "acrobot_hil" / "cia" / "eds"
 
 
 def _node(eds: str, node_id: int) -> canopen.RemoteNode:

@@ -12,7 +12,7 @@ import time
 import can
 
 from acrobot_hil.bus import CanTransport
-from acrobot_hil.canopen import NmtCommand, NmtState, SdoClient, heartbeat_message, nmt_message, sync_message
+from acrobot_hil.cia import NmtCommand, NmtState, SdoClient, heartbeat_message, nmt_message, sync_message
 from bench.loopback_bus import LoopbackBus
 
 DRIVE, CONTROLLER = 2, 1

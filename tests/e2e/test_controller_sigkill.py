@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from acrobot_hil.bus import CanTransport
-from acrobot_hil.canopen import State
+from acrobot_hil.cia import State
 from acrobot_hil.config.models import AcrobotConfig
 from bench.loopback_bus import LoopbackBus, listen
 from firmware_sim import Emulator

@@ -14,7 +14,7 @@ from typing import Any
 import can
 
 from acrobot_hil.bus import CanTransport, Transport
-from acrobot_hil.canopen import (
+from acrobot_hil.cia import (
     CONTROLWORD,
     Command,
     NmtCommand,

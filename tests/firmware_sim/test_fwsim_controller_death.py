@@ -13,7 +13,7 @@ import pytest
 from fwsim_rig import DRIVE, RPDO1_FMT, make_config
 
 from acrobot_hil.bus import CanTransport
-from acrobot_hil.canopen import (
+from acrobot_hil.cia import (
     EmcyCode,
     NmtCommand,
     NmtState,

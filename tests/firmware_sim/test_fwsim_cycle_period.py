@@ -14,7 +14,7 @@ import pytest
 from fwsim_rig import DRIVE, ENCODER, RPDO1_FMT, Rig, make_config
 
 from acrobot_hil.bus import CanTransport
-from acrobot_hil.canopen import NmtCommand, SdoClient, SdoError, State, nmt_message, sync_message
+from acrobot_hil.cia import NmtCommand, SdoClient, SdoError, State, nmt_message, sync_message
 from firmware_sim import Emulator
 from firmware_sim.node import COMM_CYCLE_MAX_US
 from firmware_sim.plant import MAX_SUBSTEPS_PER_ADVANCE

@@ -7,7 +7,7 @@ import math
 import pytest
 from fwsim_rig import ENC_FMT, ENCODER, Rig, by_id, make_config
 
-from acrobot_hil.canopen import NmtCommand, SdoAbortCode, SdoError
+from acrobot_hil.cia import NmtCommand, SdoAbortCode, SdoError
 
 
 def _enc(rig: Rig) -> tuple[int, int]:

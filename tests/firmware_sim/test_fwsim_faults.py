@@ -8,7 +8,7 @@ import can
 import pytest
 from fwsim_rig import DRIVE, ENC_FMT, ENCODER, Rig, by_id, emcy_codes, make_config
 
-from acrobot_hil.canopen import EmcyCode, NmtCommand, State
+from acrobot_hil.cia import EmcyCode, NmtCommand, State
 
 PDO_IDS = (0x180 + DRIVE, 0x280 + DRIVE, 0x180 + ENCODER)
 

@@ -12,7 +12,7 @@ import math
 
 from fwsim_rig import DRIVE, ENC_FMT, ENCODER, TPDO1_FMT, TPDO2_FMT, Rig, by_id, make_config
 
-from acrobot_hil.canopen import Scaling, decode_statusword
+from acrobot_hil.cia import Scaling, decode_statusword
 from acrobot_hil.dynamics import AcrobotModel, JointState, advance
 from firmware_sim import decode_truth
 

@@ -7,7 +7,7 @@ import random
 import can
 from fwsim_rig import DRIVE, ENCODER, Rig, by_id, emcy_codes, tpdo1
 
-from acrobot_hil.canopen import EmcyCode, NmtCommand, SdoAbortCode, State, sdo
+from acrobot_hil.cia import EmcyCode, NmtCommand, SdoAbortCode, State, sdo
 
 
 def test_rpdo_with_wrong_dlc(rig: Rig) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fwsim_rig import DRIVE, ENCODER, Rig, by_id, make_config
 
-from acrobot_hil.canopen import NmtCommand, SdoError, State
+from acrobot_hil.cia import NmtCommand, SdoError, State
 
 
 def test_heartbeat_producer_period_and_state(rig: Rig) -> None:

@@ -8,7 +8,7 @@ import struct
 import pytest
 from fwsim_rig import DRIVE, ENC_FMT, ENCODER, TPDO2_FMT, Rig, by_id, make_config, tpdo1
 
-from acrobot_hil.canopen import (
+from acrobot_hil.cia import (
     COB_ID_INVALID,
     DataType,
     NmtCommand,

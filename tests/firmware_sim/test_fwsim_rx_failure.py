@@ -15,7 +15,7 @@ import pytest
 from fwsim_rig import DRIVE, RPDO1_FMT, Rig, emcy_codes, make_config
 
 from acrobot_hil.bus import CanTransport, Transport, TransportError
-from acrobot_hil.canopen import EmcyCode, NmtCommand, SdoClient, State, nmt_message, sync_message
+from acrobot_hil.cia import EmcyCode, NmtCommand, SdoClient, State, nmt_message, sync_message
 from firmware_sim import Emulator
 
 _ids = itertools.count()

@@ -11,7 +11,7 @@ import pytest
 from fwsim_rig import DRIVE, ENCODER, Rig, by_id
 
 from acrobot_hil.bus import CanTransport
-from acrobot_hil.canopen import SdoAbortCode, SdoError, sdo
+from acrobot_hil.cia import SdoAbortCode, SdoError, sdo
 from acrobot_hil.config.models import AcrobotConfig
 from firmware_sim import Emulator
 

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 from fwsim_rig import DRIVE, Rig, by_id, tpdo1
 
-from acrobot_hil.canopen import State, decode_statusword
+from acrobot_hil.cia import State, decode_statusword
 
 
 def test_boot_up_and_enable(rig: Rig) -> None:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from fwsim_rig import Rig, make_config, tpdo1
 
-from acrobot_hil.canopen import CONTROLWORD, Command, EmcyCode, NmtCommand, State, decode_statusword
-from acrobot_hil.canopen.cia402 import SW
+from acrobot_hil.cia import CONTROLWORD, Command, EmcyCode, NmtCommand, State, decode_statusword
+from acrobot_hil.cia.cia402 import SW
 
 S, C = State, Command
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 from fwsim_rig import RPDO1_FMT, Rig, make_config, tpdo1
 
-from acrobot_hil.canopen import NmtCommand, SdoError
-from acrobot_hil.canopen.cia402 import SW
+from acrobot_hil.cia import NmtCommand, SdoError
+from acrobot_hil.cia.cia402 import SW
 
 TAU_RAW = 400  # commanded per-mille: 40 N·m with the default rated torque (100 N·m)
 

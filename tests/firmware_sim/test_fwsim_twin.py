@@ -19,7 +19,7 @@ from fwsim_rig import DRIVE, ENC_FMT, ENCODER, TPDO1_FMT, TPDO2_FMT, Rig, by_id,
 from perfect_scenarios import DATA, SCENARIOS, run_scenario
 from typer.testing import CliRunner
 
-from acrobot_hil.canopen import Scaling
+from acrobot_hil.cia import Scaling
 from acrobot_hil.cli.app import app
 from acrobot_hil.config.emulator import sample_substeps, true_plant
 from acrobot_hil.config.models import AcrobotConfig

@@ -14,7 +14,7 @@ import random
 import pytest
 from fwsim_rig import ENC_FMT, ENCODER, Rig, by_id, make_config
 
-from acrobot_hil.canopen import Scaling, sync_message
+from acrobot_hil.cia import Scaling, sync_message
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel, JointState, rk4_step
 from acrobot_hil.dynamics.disturbance import tip_force_at

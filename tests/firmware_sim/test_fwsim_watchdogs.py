@@ -9,7 +9,7 @@ import can
 import pytest
 from fwsim_rig import DRIVE, Rig, emcy_codes, make_config
 
-from acrobot_hil.canopen import EmcyCode, NmtCommand, NmtState, State, heartbeat_message
+from acrobot_hil.cia import EmcyCode, NmtCommand, NmtState, State, heartbeat_message
 
 TAU_RAW = 400  # per-mille → 40 N·m with the default rated torque
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from acrobot_hil.canopen.scaling import Scaling
+from acrobot_hil.cia.scaling import Scaling
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import AcrobotModel, JointState, advance

@@ -11,7 +11,7 @@ from typing import Any
 from rt_helpers import REPO, paper_config, run
 
 from acrobot_hil.bus import Transport
-from acrobot_hil.canopen import NmtState, Obj, SdoAbortCode, State
+from acrobot_hil.cia import NmtState, Obj, SdoAbortCode, State
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.runtime.boot import BOOT_EXIT_CODE, configuration
 from acrobot_hil.runtime.layout import BusLayout

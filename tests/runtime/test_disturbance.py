@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from rt_helpers import perfect_paper_config, run
 
-from acrobot_hil.canopen.scaling import Scaling
+from acrobot_hil.cia.scaling import Scaling
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import AcrobotModel, JointState, rk4_step

@@ -17,8 +17,8 @@ from rt_helpers import REPO, Logs, paper_config, run
 from test_boot import Capture
 
 from acrobot_hil.bus import open_transport
-from acrobot_hil.canopen import Obj, State, decode_emcy, sync_message
-from acrobot_hil.canopen.nmt import NmtCommand, NmtRequest, decode_nmt
+from acrobot_hil.cia import Obj, State, decode_emcy, sync_message
+from acrobot_hil.cia.nmt import NmtCommand, NmtRequest, decode_nmt
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import registry
 from acrobot_hil.control.base import Controller

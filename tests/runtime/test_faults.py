@@ -23,7 +23,7 @@ import pytest
 from rt_helpers import paper_config, run
 from test_boot import Capture
 
-from acrobot_hil.canopen import State
+from acrobot_hil.cia import State
 from acrobot_hil.runtime.service import EXIT_OK, EXIT_SAFETY
 
 

@@ -16,7 +16,7 @@ import pytest
 from rt_helpers import paper_config, run
 
 from acrobot_hil.bus import CanTransport, Transport, TransportError, open_transport
-from acrobot_hil.canopen.sync import SyncCounter
+from acrobot_hil.cia.sync import SyncCounter
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import make_controller
 from acrobot_hil.runtime import loop as loop_module

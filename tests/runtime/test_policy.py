@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from acrobot_hil.canopen import State
+from acrobot_hil.cia import State
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control.base import Controller
 from acrobot_hil.dynamics import JointState

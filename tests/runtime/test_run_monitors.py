@@ -19,8 +19,8 @@ from test_boot import Capture
 
 from acrobot_hil.bus import Transport
 from acrobot_hil.bus.wirebus import WireBus
-from acrobot_hil.canopen import Obj, State
-from acrobot_hil.canopen.sdo import download_expedited
+from acrobot_hil.cia import Obj, State
+from acrobot_hil.cia.sdo import download_expedited
 from acrobot_hil.runtime.scheduling import sleep_until
 from acrobot_hil.runtime.service import EXIT_OK, EXIT_SAFETY
 from firmware_sim.emulator import Emulator

@@ -156,7 +156,7 @@ def test_signal_sets_stop_request_and_handlers_come_back() -> None:
 
 
 def test_stop_sequence_phases_and_shortcuts() -> None:
-    from acrobot_hil.canopen import State
+    from acrobot_hil.cia import State
     from acrobot_hil.runtime.stop import CW_DISABLE, CW_ENABLE, CW_QUICK_STOP, Phase, StopSequence
 
     seq = StopSequence(torque_off_cycles=2, timeout_cycles=10)

@@ -8,7 +8,7 @@ import typing
 
 import pytest
 
-from acrobot_hil.canopen.sdo import download_expedited, download_initiate_segmented, upload_request
+from acrobot_hil.cia.sdo import download_expedited, download_initiate_segmented, upload_request
 from acrobot_hil.safety import EVENT_KINDS, EVENT_ROLES, TRIP_KINDS, SafetyLog, SdoGuard, TorqueTracking
 from acrobot_hil.safety.events import EventKind
 

@@ -20,7 +20,7 @@ from types import FrameType
 import can
 
 from acrobot_hil.bus import open_transport
-from acrobot_hil.canopen import NmtCommand, NmtState, SdoClient, heartbeat_message, nmt_message
+from acrobot_hil.cia import NmtCommand, NmtState, SdoClient, heartbeat_message, nmt_message
 from acrobot_hil.runtime.kernel_sync import KernelSyncPacer, kernel_sync_support
 from acrobot_hil.runtime.pacer import MonotonicClock, Slot
 

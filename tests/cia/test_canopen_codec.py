@@ -7,7 +7,7 @@ import struct
 
 import pytest
 
-from acrobot_hil.canopen import (
+from acrobot_hil.cia import (
     DataType,
     EmcyCode,
     Function,

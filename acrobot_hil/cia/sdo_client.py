@@ -16,9 +16,9 @@ from collections.abc import Callable
 import can
 
 from acrobot_hil.bus import Transport
-from acrobot_hil.canopen import sdo
-from acrobot_hil.canopen.cob import Function, cob_id
-from acrobot_hil.canopen.sdo import SdoAbortCode, SdoError, SdoFrame
+from acrobot_hil.cia import sdo
+from acrobot_hil.cia.cob import Function, cob_id
+from acrobot_hil.cia.sdo import SdoAbortCode, SdoError, SdoFrame
 
 _FMT = {"u8": "<B", "i8": "<b", "u16": "<H", "i16": "<h", "u32": "<L", "i32": "<l"}
 

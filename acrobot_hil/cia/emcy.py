@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import can
 
-from acrobot_hil.canopen.cob import Function, cob_id
+from acrobot_hil.cia.cob import Function, cob_id
 
 
 class EmcyCode(IntEnum):

@@ -8,7 +8,7 @@ from typing import Any
 import canopen
 from canopen import objectdictionary as odmod
 
-from acrobot_hil.canopen.pdo import DataType, PdoEntry
+from acrobot_hil.cia.pdo import DataType, PdoEntry
 
 
 class OdError(Exception):

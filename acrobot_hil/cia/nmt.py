@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import can
 
-from acrobot_hil.canopen.cob import NMT_COB_ID, Function, cob_id
+from acrobot_hil.cia.cob import NMT_COB_ID, Function, cob_id
 
 
 class NmtCommand(IntEnum):

@@ -19,8 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum
 
-from acrobot_hil.config.bus import parse_entry_spec
-
 __all__ = [
     "COB_ID_INVALID",
     "COB_ID_NO_RTR",
@@ -31,6 +29,21 @@ __all__ = [
     "mapping_value",
     "parse_entry_spec",
 ]
+
+
+def parse_entry_spec(spec: str) -> tuple[int, int]:
+    """``"0x6041"`` or ``"0x6041:00"`` (hex) → (index, subindex)."""
+    text = spec.strip()
+    idx_text, _, sub_text = text.partition(":")
+    try:
+        index = int(idx_text, 16)
+        sub = int(sub_text, 16) if sub_text else 0
+    except ValueError:
+        raise ValueError(f"PDO entry {spec!r} is not INDEX[:SUB] in hex, e.g. 0x6041 or 0x6030:01") from None
+    if not (0 <= index <= 0xFFFF and 0 <= sub <= 0xFF):
+        raise ValueError(f"PDO entry {spec!r} out of range")
+    return index, sub
+
 
 COB_ID_INVALID = 1 << 31
 COB_ID_NO_RTR = 1 << 30

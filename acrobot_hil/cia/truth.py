@@ -17,7 +17,7 @@ import struct
 from collections.abc import Mapping
 from typing import NamedTuple
 
-from acrobot_hil.canopen.cob import TRUTH_COB_ID_BASE
+from acrobot_hil.cia.cob import TRUTH_COB_ID_BASE
 
 TRUTH_ANGLES_COB_ID = TRUTH_COB_ID_BASE
 TRUTH_RATES_COB_ID = TRUTH_COB_ID_BASE + 1

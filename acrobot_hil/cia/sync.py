@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import can
 
-from acrobot_hil.canopen.cob import SYNC_COB_ID
+from acrobot_hil.cia.cob import SYNC_COB_ID
 
 
 def sync_message(counter: int | None = None) -> can.Message:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from acrobot_hil.canopen import CONTROLWORD, Command, State, apply_command, decode_controlword, decode_statusword
-from acrobot_hil.canopen.cia402 import state_bits
+from acrobot_hil.cia import CONTROLWORD, Command, State, apply_command, decode_controlword, decode_statusword
+from acrobot_hil.cia.cia402 import state_bits
 
 S, C = State, Command
 

@@ -1,13 +1,19 @@
-"""CANopen codec shared by the controller side and the emulator.
+"""CANopen codec (CiA 301 / CiA 402) shared by the controller side and the emulator.
 
 Pure CiA 301 (COB-IDs, NMT, heartbeat, SYNC, SDO, PDO, EMCY) and CiA 402
 definitions; no threads and no I/O except ``SdoClient`` (blocking, for
 configuration only). Object dictionaries come from EDS files via the
-``canopen`` library (``load_od``).
+``canopen`` library (``load_od``); the shipped device descriptions are
+``eds/drive.eds`` and ``eds/encoder.eds`` beside this file, read by both ends
+(a lab replaces them with its devices' EDS through ``bus.drive_eds`` /
+``bus.encoder_eds``).
+
+The package is called ``cia`` rather than ``canopen`` so that it never shadows
+the ``canopen`` distribution, which ``od.py`` imports.
 """
 
-from acrobot_hil.canopen import cia402, sdo
-from acrobot_hil.canopen.cia402 import (
+from acrobot_hil.cia import cia402, sdo
+from acrobot_hil.cia.cia402 import (
     CONTROLWORD,
     AbortConnectionOption,
     Command,
@@ -19,7 +25,7 @@ from acrobot_hil.canopen.cia402 import (
     decode_controlword,
     decode_statusword,
 )
-from acrobot_hil.canopen.cob import (
+from acrobot_hil.cia.cob import (
     NMT_COB_ID,
     SYNC_COB_ID,
     TRUTH_COB_ID_BASE,
@@ -29,8 +35,8 @@ from acrobot_hil.canopen.cob import (
     rpdo_cob_id,
     tpdo_cob_id,
 )
-from acrobot_hil.canopen.emcy import Emcy, EmcyCode, decode_emcy, emcy_message, emcy_name
-from acrobot_hil.canopen.nmt import (
+from acrobot_hil.cia.emcy import Emcy, EmcyCode, decode_emcy, emcy_message, emcy_name
+from acrobot_hil.cia.nmt import (
     NmtCommand,
     NmtState,
     bootup_message,
@@ -41,8 +47,8 @@ from acrobot_hil.canopen.nmt import (
     heartbeat_message,
     nmt_message,
 )
-from acrobot_hil.canopen.od import OdError, find_variable, load_od, pdo_entry
-from acrobot_hil.canopen.pdo import (
+from acrobot_hil.cia.od import OdError, find_variable, load_od, pdo_entry
+from acrobot_hil.cia.pdo import (
     COB_ID_INVALID,
     DataType,
     PdoEntry,
@@ -51,10 +57,10 @@ from acrobot_hil.canopen.pdo import (
     mapping_value,
     parse_entry_spec,
 )
-from acrobot_hil.canopen.scaling import Scaling
-from acrobot_hil.canopen.sdo import SdoAbortCode, SdoError
-from acrobot_hil.canopen.sdo_client import SdoClient
-from acrobot_hil.canopen.sync import SyncCounter, decode_sync, sync_message
+from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.sdo import SdoAbortCode, SdoError
+from acrobot_hil.cia.sdo_client import SdoClient
+from acrobot_hil.cia.sync import SyncCounter, decode_sync, sync_message
 
 __all__ = [
     "COB_ID_INVALID",

@@ -3,7 +3,7 @@
 Pure functions that build and parse the 8-byte SDO payloads, for both the
 client (controller) and the server (emulator) side. Block transfer is not
 implemented; a server answers it with abort 0x05040001 and a client never
-starts one. ``SdoClient`` (in ``acrobot_hil.canopen.sdo_client``) runs the
+starts one. ``SdoClient`` (in ``acrobot_hil.cia.sdo_client``) runs the
 client protocol over a ``Transport``.
 
 Command byte layout (byte 0):
