@@ -30,9 +30,17 @@ from acrobot_hil.config.runtime import Scheduling
 from acrobot_hil.runtime.scheduling import setup_realtime, sleep_until
 
 
-def measure(duration: float, rate: float, cpu: int | None, scheduling: Scheduling | None = None) -> dict[str, Any]:
+def measure(
+    duration: float, rate: float, cpu: int | None, scheduling: Scheduling | None = None, work_s: float | None = None
+) -> dict[str, Any]:
     """Wake-up lateness of a loop that only sleeps to ``t0 + k·T``; ``scheduling`` (default: real-time,
-    pinned to ``cpu``) is the real-time setup, the same one our loop applies."""
+    pinned to ``cpu``) is the real-time setup, the same one our loop applies.
+
+    ``work_s``: also count ``misses_with_work``, the wake-ups later than one period minus ``work_s``: the
+    misses of a loop that needs ``work_s`` after its wake-up to finish a cycle. A loop's miss is its RPDO
+    after the next deadline, i.e. wake-up lateness + SYNC→RPDO > T; the floor's plain ``misses`` (lateness
+    > T) charges the floor no cycle at all, so only ``misses_with_work`` at the loop's SYNC→RPDO is like
+    for like (``bench_loop`` passes its own median)."""
     sched = Scheduling(cpu=cpu) if scheduling is None else scheduling
     rt = setup_realtime(sched)
     period_ns = round(1e9 / rate)
@@ -61,6 +69,11 @@ def measure(duration: float, rate: float, cpu: int | None, scheduling: Schedulin
         "later_than_300us": int((us > 300).sum()),
         "later_than_one_period": int((late > period_ns).sum()),
         "misses": int((late > period_ns).sum()),  # the same count, under bench_loop's name for it
+        **(
+            {"work_us": work_s * 1e6, "misses_with_work": int((late > period_ns - round(work_s * 1e9)).sum())}
+            if work_s is not None
+            else {}
+        ),
         **refused,
     }
 

@@ -41,6 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_loop import EmulatorProcess, Plumbing, bench_config, run_phase_slots, summarise
 
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.live import LiveAddress
 from acrobot_hil.recorder.topics import ALL_TOPICS
@@ -141,7 +142,7 @@ def one_run(
     if child is not None:  # the emulator in its own process, as bench_loop.py runs it
         opts = RunOptions(out=path, show_status=False, live=address, interface="loopback", channel=child.channel)
     else:
-        opts = RunOptions(out=path, show_status=False, live=address)
+        opts = RunOptions(out=path, show_status=False, live=address, emulator_factory=builtin_emulator)
     try:
         out = run_service(cfg, opts, echo=lambda _l: None)
     finally:

@@ -53,12 +53,13 @@ from acrobot_hil.bus.cycle import layout_bound
 from acrobot_hil.cia import CONTROLWORD, Command
 from acrobot_hil.cia.scaling import Scaling
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig, load_config
 from acrobot_hil.control import make_controller
 from acrobot_hil.dynamics import JointState
 from acrobot_hil.runtime.boot import Booter
 from acrobot_hil.runtime.layout import BusLayout
-from acrobot_hil.runtime.service import RunOptions, builtin_emulator, run_service
+from acrobot_hil.runtime.service import RunOptions, run_service
 from acrobot_hil.runtime.stats import CycleStats
 
 REPO = Path(__file__).resolve().parents[1]
@@ -66,7 +67,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # Register the benchmark's loopback bus as a python-can interface, so `--interface loopback` works
 # through the same open_transport/can.Bus path as socketcan or pcan.
 can.interfaces.BACKENDS["loopback"] = ("loopback_bus", "LoopbackBus")
-can.util.VALID_INTERFACES = frozenset(can.util.VALID_INTERFACES | {"loopback"})  # type: ignore[attr-defined]
+# The same link with wire time at bus.bitrate (both ends must use it: its frames carry their delivery time).
+can.interfaces.BACKENDS["loopback-wire"] = ("loopback_bus", "WiredLoopbackBus")
+can.util.VALID_INTERFACES = frozenset(can.util.VALID_INTERFACES | {"loopback", "loopback-wire"})  # type: ignore[attr-defined]
 
 from bench_floor import measure as measure_floor  # noqa: E402 - needs the bench folder on sys.path
 
@@ -85,10 +88,12 @@ class Plumbing:
 class EmulatorProcess:
     """The emulator in a child process, reachable over one local socket connection."""
 
-    def __init__(self, cfg: AcrobotConfig, plumbing: Plumbing) -> None:
+    def __init__(self, cfg: AcrobotConfig, plumbing: Plumbing, wire: bool = False) -> None:
         rate, duration = cfg.bus.cycle_rate, cfg.runtime.duration
         cmd = [sys.executable, __file__, "--serve-emulator", "--rates", str(rate), "--duration", str(duration)]
         cmd += ["--socket", plumbing.socket]
+        if wire:  # the child's end of the link with wire time at bus.bitrate (WiredLoopbackBus)
+            cmd += ["--serve-wire", str(cfg.bus.bitrate)]
         if plumbing.spin:
             cmd.append("--spin")
         if plumbing.emulator_cpu is not None:
@@ -104,20 +109,33 @@ class EmulatorProcess:
             self.proc.kill()
             raise SystemExit(f"emulator process did not start: {line!r}")
         self.channel = line.split()[1]
+        self.report: dict[str, float] = {}  # the child's last line "report k=v ...", if it gave one
 
     def close(self) -> None:
         try:
-            self.proc.wait(timeout=10)
+            rest, _ = self.proc.communicate(timeout=10)
         except subprocess.TimeoutExpired:
             self.proc.kill()
-            self.proc.wait(timeout=5)
+            rest, _ = self.proc.communicate(timeout=5)
+        for line in (rest or "").splitlines():
+            if line.startswith("report "):
+                pairs = (kv.partition("=") for kv in line.split()[1:])
+                self.report = {k: float(v) for k, _, v in pairs}
 
 
 def serve_emulator(
-    rate: float, duration: float, realtime: bool, truth_frames: bool, socket_kind: str, cpu: int | None, spin: bool
+    rate: float,
+    duration: float,
+    realtime: bool,
+    truth_frames: bool,
+    socket_kind: str,
+    cpu: int | None,
+    spin: bool,
+    wire_bitrate: float | None = None,
 ) -> int:
-    """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit)."""
-    from loopback_bus import LoopbackBus, listen
+    """Child side: one connection, the emulator on it, until the peer closes (or a hard time limit).
+    ``wire_bitrate``: the link takes wire time at it (``WiredLoopbackBus``), as the parent's end must."""
+    from loopback_bus import LoopbackBus, WiredLoopbackBus, listen
 
     from acrobot_hil.bus import CanTransport, TransportError
     from firmware_sim.emulator import Emulator
@@ -132,9 +150,26 @@ def serve_emulator(
     print(f"channel {channel}", flush=True)
     server.settimeout(30)
     conn, _ = server.accept()
-    transport = CanTransport(LoopbackBus(channel="peer", sock=conn))
+    bus = (
+        LoopbackBus(channel="peer", sock=conn) if wire_bitrate is None else WiredLoopbackBus("peer", conn, wire_bitrate)
+    )
+    transport = CanTransport(bus)
     emu = Emulator(cfg, transport)
     deadline = time.monotonic() + duration + 60
+
+    def report() -> None:
+        # The emulator's reaction on the wired link (SYNC's end → its replies queued), for the parent.
+        if isinstance(bus, WiredLoopbackBus):
+            gaps = np.array(bus.reply_gaps_ns, dtype=float) / 1e3
+            late = np.array(bus.late_ns, dtype=float) / 1e3
+            p50, p99 = (float(np.percentile(gaps, q)) if gaps.size else math.nan for q in (50, 99))
+            l50, l99 = (float(np.percentile(late, q)) if late.size else math.nan for q in (50, 99))
+            print(
+                f"report reply_gap_p50_us={p50} reply_gap_p99_us={p99} replies={gaps.size} "
+                f"rx_late_p50_us={l50} rx_late_p99_us={l99}",
+                flush=True,
+            )
+
     try:
         if spin:
             # Firmware on its own core: poll the socket in a tight loop (no sleep in the kernel, so no
@@ -144,11 +179,13 @@ def serve_emulator(
                     emu.step(0.0)
                 except TransportError:
                     break  # the peer closed: the run is over
+            report()
             return 0
         emu.start()
         while emu.last_error is None and time.monotonic() < deadline:
             time.sleep(0.05)
         emu.stop()
+        report()
         return 0
     finally:
         with contextlib.suppress(Exception):  # the peer may be gone already; nothing left to save
@@ -222,7 +259,7 @@ def run_phase_slots(stats: CycleStats, run_cycles: int) -> int:
 def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool, plumbing: Plumbing) -> dict[str, float]:
     path = out_dir / f"ours-{uuid.uuid4().hex[:6]}.mcap"
     child = None
-    opts = RunOptions(out=path, show_status=False)
+    opts = RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator)
     if separate:
         child = EmulatorProcess(cfg, plumbing)
         opts = RunOptions(out=path, show_status=False, interface="loopback", channel=child.channel)
@@ -239,6 +276,46 @@ def run_ours(cfg: AcrobotConfig, out_dir: Path, separate: bool, plumbing: Plumbi
     if rec is not None and rec.dropped:
         print(f"warning: the recorder dropped {rec.dropped} records", file=sys.stderr)
     return summarise(st.jitter_s()[:n], st.latency_s()[:n], st.miss_flags()[:n], st.host_s()[:n])
+
+
+def run_ours_wire(cfg: AcrobotConfig, out_dir: Path) -> dict[str, float]:
+    """Ours on the wire-time virtual bus (``acrobot-wire`` at ``bus.bitrate``, the built-in emulator in this
+    process): every frame takes its bits on the wire, so SYNC→RPDO contains the wire time its bound counts
+    and ``p99 − bound`` means something (the loopback socket of the other runs has no wire time)."""
+    wired = with_overrides(cfg, {"bus": {"wire_time": True}})
+    path = out_dir / f"ours-wire-{uuid.uuid4().hex[:6]}.mcap"
+    out = run_service(
+        wired, RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator), echo=lambda _l: None
+    )
+    if out.result is None:
+        raise SystemExit(f"our loop on the wire-time bus did not run: {out.message}")
+    st = out.result.stats
+    n = run_phase_slots(st, out.result.run_cycles)
+    return summarise(st.jitter_s()[:n], st.latency_s()[:n], st.miss_flags()[:n], st.host_s()[:n])
+
+
+def run_ours_proc_wire(cfg: AcrobotConfig, out_dir: Path, plumbing: Plumbing) -> dict[str, float]:
+    """Ours with the emulator in its own process, over the loopback link with wire time at ``bus.bitrate``
+    (``loopback-wire``: each frame is handed to the peer no earlier than the end of its EOF, queued behind
+    the frames on the wire, a burst in arbitration order). Like for like with the wire-time bound, without
+    the in-process run's GIL shared with the emulator."""
+    assert cfg.bus.bitrate is not None
+    path = out_dir / f"ours-proc-wire-{uuid.uuid4().hex[:6]}.mcap"
+    child = EmulatorProcess(cfg, plumbing, wire=True)
+    opts = RunOptions(out=path, show_status=False, interface="loopback-wire", channel=child.channel)
+    try:
+        out = run_service(cfg, opts, echo=lambda _l: None)
+    finally:
+        child.close()
+    if out.result is None:
+        raise SystemExit(f"our loop on the wired loopback link did not run: {out.message}")
+    st = out.result.stats
+    n = run_phase_slots(st, out.result.run_cycles)
+    res = summarise(st.jitter_s()[:n], st.latency_s()[:n], st.miss_flags()[:n], st.host_s()[:n])
+    # The emulator's own reaction (not ours, not the wire's), over the whole run, boot included.
+    for key in ("reply_gap_p50_us", "reply_gap_p99_us", "rx_late_p50_us", "rx_late_p99_us"):
+        res[f"emulator_{key}"] = child.report.get(key, math.nan)
+    return res
 
 
 def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict[str, float]:
@@ -353,32 +430,66 @@ def median_of(runs: list[dict[str, float]]) -> dict[str, float]:
 
 
 def floor_summary(f: dict[str, Any]) -> dict[str, float]:
-    """The floor's figures under the loops' names: lateness is their jitter, a miss a late wake-up."""
+    """The floor's figures under the loops' names: lateness is their jitter, a miss a late wake-up;
+    ``misses_with_work``: wake-ups too late for a cycle of our loop's median SYNC→RPDO (NaN if not asked)."""
     return {
         "lateness_p50_us": float(f["lateness_p50_us"]),
         "lateness_p99_us": float(f["lateness_p99_us"]),
         "lateness_max_us": float(f["lateness_max_us"]),
         "misses": float(f["misses"]),
+        "misses_with_work": float(f.get("misses_with_work", math.nan)),
     }
 
 
-def wire_bound(cfg: AcrobotConfig, ours: dict[str, float], base: dict[str, float]) -> dict[str, float | None]:
+def wire_bound(
+    cfg: AcrobotConfig,
+    ours: dict[str, float],
+    base: dict[str, float],
+    wired: dict[str, float] | None = None,
+    proc_wired: dict[str, float] | None = None,
+) -> dict[str, float | None]:
     """SYNC→RPDO beside its wire-time lower bound at ``bus.bitrate`` (acrobot_hil/bus/cycle.py): SYNC and
     every TPDO on the wire before the RPDO can be queued, no stuff bits. Each loop's p99 minus the bound
     is what the host adds on top of the wire (the target: within 50 µs at 1 Mbit/s). The benchmark's
     own bus (the loopback socket, or the in-process bus) may carry frames faster than a real one does;
-    the bound is the wire's, whatever the bus under test."""
+    the bound is the wire's, whatever the bus under test. ``wired``: ours on the wire-time bus
+    (``run_ours_wire``), whose SYNC→RPDO contains the wire time; its ``ours_wire_*`` keys. ``proc_wired``: ours
+    with the emulator in its own process over the loopback link with wire time (``run_ours_proc_wire``),
+    the like-for-like run; its ``ours_proc_wire_*`` keys.
+
+    Which bound: ``sync_to_rpdo_bound_us`` leaves the RPDO's own bits out (cycle.py's ``before_rpdo_s``), since
+    the loop's SYNC→RPDO ends when the RPDO is queued, not when the drive has it; the issue's bound with the
+    RPDO in is ``rpdo_at_drive_bound_us`` (``total_s``), RPDO bits more."""
     if cfg.bus.bitrate is None:
         return {"bitrate": None, "sync_to_rpdo_bound_us": None, "rpdo_at_drive_bound_us": None}
     bound = layout_bound(BusLayout.from_config(cfg.bus))
     lo = bound.before_rpdo_s * 1e6
-    return {
+    out: dict[str, float | None] = {
         "bitrate": float(cfg.bus.bitrate),
         "sync_to_rpdo_bound_us": lo,
         "rpdo_at_drive_bound_us": bound.total_s * 1e6,
         "ours_latency_p99_over_bound_us": ours["latency_p99_us"] - lo,
         "baseline_latency_p99_over_bound_us": base["latency_p99_us"] - lo,
     }
+    if wired is not None:
+        out["ours_wire_latency_p50_us"] = wired["latency_p50_us"]
+        out["ours_wire_latency_p99_us"] = wired["latency_p99_us"]
+        out["ours_wire_latency_p99_over_bound_us"] = wired["latency_p99_us"] - lo
+        out["ours_wire_host_p99_us"] = wired["host_p99_us"]
+        out["ours_wire_misses"] = wired["misses"]
+    if proc_wired is not None:
+        out["ours_proc_wire_latency_p50_us"] = proc_wired["latency_p50_us"]
+        out["ours_proc_wire_latency_p99_us"] = proc_wired["latency_p99_us"]
+        out["ours_proc_wire_latency_p99_over_bound_us"] = proc_wired["latency_p99_us"] - lo
+        out["ours_proc_wire_latency_p99_over_rpdo_bound_us"] = proc_wired["latency_p99_us"] - bound.total_s * 1e6
+        out["ours_proc_wire_host_p99_us"] = proc_wired["host_p99_us"]
+        out["ours_proc_wire_misses"] = proc_wired["misses"]
+        out["ours_proc_wire_emulator_reply_gap_p50_us"] = proc_wired.get("emulator_reply_gap_p50_us", math.nan)
+        out["ours_proc_wire_emulator_reply_gap_p99_us"] = proc_wired.get("emulator_reply_gap_p99_us", math.nan)
+        # How late the emulator's end handed frames out after their wire end (the hold's own cost).
+        out["ours_proc_wire_emulator_rx_late_p50_us"] = proc_wired.get("emulator_rx_late_p50_us", math.nan)
+        out["ours_proc_wire_emulator_rx_late_p99_us"] = proc_wired.get("emulator_rx_late_p99_us", math.nan)
+    return out
 
 
 def multiple(value: float, floor: float) -> float | None:
@@ -426,6 +537,26 @@ def table_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
                     ours["latency_p99_us"],
                     "µs",
                     f"wire-time lower bound at {wire['bitrate']:g} bit/s",
+                    wire["sync_to_rpdo_bound_us"],
+                )
+            )
+        if wire.get("ours_wire_latency_p99_us") is not None:
+            rows.append(
+                _row(
+                    f"{rate} Hz loop (ours on the wire-time bus, acrobot-wire), SYNC→RPDO p99",
+                    wire["ours_wire_latency_p99_us"],
+                    "µs",
+                    f"wire-time lower bound at {wire['bitrate']:g} bit/s (RPDO bits not in it)",
+                    wire["sync_to_rpdo_bound_us"],
+                )
+            )
+        if wire.get("ours_proc_wire_latency_p99_us") is not None:
+            rows.append(
+                _row(
+                    f"{rate} Hz loop (ours, emulator process, loopback link with wire time), SYNC→RPDO p99",
+                    wire["ours_proc_wire_latency_p99_us"],
+                    "µs",
+                    f"wire-time lower bound at {wire['bitrate']:g} bit/s (RPDO bits not in it)",
                     wire["sync_to_rpdo_bound_us"],
                 )
             )
@@ -502,7 +633,16 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="the emulator process and our loop's TPDO wait busy-poll (runtime.scheduling.poll_tpdos); use with --cpus",
     )
+    ap.add_argument(
+        "--no-wire", action="store_true", help="skip the run of ours on the wire-time bus (acrobot-wire, in-process)"
+    )
+    ap.add_argument(
+        "--no-proc-wire",
+        action="store_true",
+        help="skip the run of ours with the emulator process over the loopback link with wire time",
+    )
     ap.add_argument("--serve-emulator", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--serve-wire", type=float, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     try:
         loop_cpu, _, emu_cpu = args.cpus.partition(",")
@@ -529,6 +669,7 @@ def main(argv: list[str] | None = None) -> int:
             plumbing.socket,
             plumbing.emulator_cpu,
             plumbing.spin,
+            args.serve_wire,
         )
     separate = args.emulator == "process"
     results: dict[str, Any] = {
@@ -550,15 +691,35 @@ def main(argv: list[str] | None = None) -> int:
             if plumbing.loop_cpu is not None or plumbing.spin:
                 pin = {"cpu": plumbing.loop_cpu, "poll_tpdos": plumbing.spin}
                 cfg = with_overrides(cfg, {"runtime": {"scheduling": pin}})
-            ours, base, floor = [], [], []
+            ours, base, floor, wired, proc_wired = [], [], [], [], []
             sched = cfg.runtime.scheduling
-            for _ in range(args.repeats):  # interleaved, so all three see the same machine load
+            with_wire = not args.no_wire and cfg.bus.bitrate is not None
+            # Needs the emulator process (--emulator process): the wired link is the loopback socket's.
+            with_proc_wire = not args.no_proc_wire and separate and cfg.bus.bitrate is not None
+            for _ in range(args.repeats):  # interleaved, so all see the same machine load
                 ours.append(run_ours(cfg, Path(tmp), separate, plumbing))
                 base.append(run_baseline(cfg, separate, plumbing))
-                floor.append(floor_summary(measure_floor(args.duration, rate, sched.cpu, sched)))
+                # The floor charged with our cycle's work (this repeat's median SYNC→RPDO) as well as bare.
+                work = ours[-1]["latency_p50_us"] / 1e6 if math.isfinite(ours[-1]["latency_p50_us"]) else None
+                floor.append(floor_summary(measure_floor(args.duration, rate, sched.cpu, sched, work_s=work)))
+                if with_wire:
+                    wired.append(run_ours_wire(cfg, Path(tmp)))
+                if with_proc_wire:
+                    proc_wired.append(run_ours_proc_wire(cfg, Path(tmp), plumbing))
             r: dict[str, Any] = {"ours": median_of(ours), "baseline": median_of(base), "floor": median_of(floor)}
             r["vs_floor"] = {"ours": vs_floor(r["ours"], r["floor"]), "baseline": vs_floor(r["baseline"], r["floor"])}
-            r["wire"] = wire_bound(cfg, r["ours"], r["baseline"])
+            # Like for like: ours against the floor's wake-ups too late for a cycle as long as ours (median
+            # SYNC→RPDO); the plain ``misses_x_floor`` charges the floor no work at all.
+            r["vs_floor_with_work"] = {
+                "ours_misses_x_floor": multiple(r["ours"]["misses"], r["floor"]["misses_with_work"])
+            }
+            r["wire"] = wire_bound(
+                cfg,
+                r["ours"],
+                r["baseline"],
+                median_of(wired) if wired else None,
+                median_of(proc_wired) if proc_wired else None,
+            )
             results["rates"][f"{rate:g}"] = r
     where = f"separate process, {plumbing.socket} socket" if separate else "in-process thread, virtual bus"
     print(f"loop benchmark: {args.duration:g} s per run, median of {args.repeats} repeats (emulator: {where})")
@@ -581,7 +742,27 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"{rate:>6} SYNC→RPDO wire-time bound {w['sync_to_rpdo_bound_us']:.0f} µs at {w['bitrate']:g} bit/s: "
                 f"p99 over it ours {w['ours_latency_p99_over_bound_us']:.0f} µs, "
-                f"baseline {w['baseline_latency_p99_over_bound_us']:.0f} µs"
+                f"baseline {w['baseline_latency_p99_over_bound_us']:.0f} µs (their bus has no wire time); "
+                f"with the RPDO {w['rpdo_at_drive_bound_us']:.0f} µs"
+            )
+        if w.get("ours_wire_latency_p99_us") is not None:
+            print(
+                f"{rate:>6} ours on the wire-time bus (acrobot-wire, in-process emulator): SYNC→RPDO p50 "
+                f"{w['ours_wire_latency_p50_us']:.0f} / p99 {w['ours_wire_latency_p99_us']:.0f} µs, "
+                f"p99 − bound {w['ours_wire_latency_p99_over_bound_us']:.0f} µs, host p99 "
+                f"{w['ours_wire_host_p99_us']:.0f} µs, misses {w['ours_wire_misses']:.0f}"
+            )
+        if w.get("ours_proc_wire_latency_p99_us") is not None:
+            print(
+                f"{rate:>6} ours, emulator process over the loopback link with wire time: SYNC→RPDO p50 "
+                f"{w['ours_proc_wire_latency_p50_us']:.0f} / p99 {w['ours_proc_wire_latency_p99_us']:.0f} µs, "
+                f"p99 − bound {w['ours_proc_wire_latency_p99_over_bound_us']:.0f} µs "
+                f"(− bound with the RPDO {w['ours_proc_wire_latency_p99_over_rpdo_bound_us']:.0f} µs), host p99 "
+                f"{w['ours_proc_wire_host_p99_us']:.0f} µs, misses {w['ours_proc_wire_misses']:.0f}; the emulator's "
+                f"reply gap (SYNC's end → its TPDOs queued) p50 {w['ours_proc_wire_emulator_reply_gap_p50_us']:.0f} / "
+                f"p99 {w['ours_proc_wire_emulator_reply_gap_p99_us']:.0f} µs, its frames handed out after their wire "
+                f"end p50 {w['ours_proc_wire_emulator_rx_late_p50_us']:.1f} / "
+                f"p99 {w['ours_proc_wire_emulator_rx_late_p99_us']:.1f} µs"
             )
         for name in ("ours", "baseline"):
             v = r["vs_floor"][name]
@@ -589,6 +770,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"{rate:>6} {name} vs floor: misses ×{_fmt_x(v['misses_x_floor'])}, "
                 f"p99 lateness ×{_fmt_x(v['lateness_p99_x_floor'])}, p99 latency ×{_fmt_x(v['latency_p99_x_floor'])}"
             )
+        print(
+            f"{rate:>6} ours vs the floor charged with our median SYNC→RPDO: floor misses "
+            f"{f['misses_with_work']:.0f}, ours ×{_fmt_x(r['vs_floor_with_work']['ours_misses_x_floor'])}"
+        )
     print("all times in µs; × = multiple of the floor's figure in the same run (n/a: the floor's is 0)")
     results["rows"] = table_rows(results)
     where_note = f"separate process, {plumbing.socket} socket" if separate else "in-process thread, virtual bus"

@@ -11,10 +11,22 @@ Benchmark plumbing only: one peer, no reconnects, and local sockets only:
 ``send_many`` writes a burst of frames (the emulator's replies to one SYNC) with one ``sendall``:
 one system call and one wake-up of the peer instead of one per frame. The socket stays blocking
 (so ``sendall`` needs no mode switch); receives poll it with ``MSG_DONTWAIT``.
+
+``WiredLoopbackBus`` (interface ``loopback-wire``, both ends must use it) gives the link wire time at
+``bitrate``: the sender stamps each frame with its delivery time from ``acrobot_hil.bus.wirelink``
+(the end of its EOF, behind the frames already on the wire as this end saw them, a burst in
+arbitration order), as a u64 of ``time.monotonic_ns`` after the 13 bytes, and the receiver hands the
+frame out no earlier than that. The wait is on the receiver's side, so a send returns at once, as a
+CAN controller's does: it sleeps until ``spin_s`` before the delivery time, then polls
+``time.monotonic_ns`` up to it (a sleeping thread wakes tens of µs late; the poll costs this end's
+core for at most ``spin_s`` per frame, plus the frame's wire time if it arrived before its sleep
+would have begun). A frame that reaches the receiver after its delivery time (the peer was late) is
+handed out at once: that lateness is the host's, and the measurement keeps it.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import select
 import socket
@@ -26,7 +38,10 @@ from typing import Any
 
 import can
 
+from acrobot_hil.bus.wirelink import WireLink
+
 _FRAME = struct.Struct("<IB8s")
+_WIRED = struct.Struct("<IB8sQ")  # + delivery time, time.monotonic_ns
 _EXT = 1 << 31
 
 
@@ -112,3 +127,95 @@ class LoopbackBus(can.BusABC):
     def shutdown(self) -> None:
         super().shutdown()
         self._sock.close()
+
+
+class WiredLoopbackBus(LoopbackBus):
+    """``LoopbackBus`` whose frames take their wire time at ``bitrate`` (bit/s); see the module's description.
+
+    ``spin_s``: how long before a delivery the receiver stops sleeping and polls the clock.
+
+    ``reply_gaps_ns``: for each first send after a frame with id ``reply_to`` (SYNC) was heard, how long
+    the wire sat idle between that frame's interframe space and the send: the node's reaction time,
+    which no wire-time bound counts. ``late_ns``: per received frame, hand-out minus delivery time (the
+    hold's overshoot, or the peer's lateness where the frame came after its time); at most ``MAX_GAPS``
+    of each kept."""
+
+    MAX_GAPS = 1 << 20
+
+    def __init__(
+        self,
+        channel: Any = None,
+        sock: socket.socket | None = None,
+        bitrate: float = 1_000_000,
+        spin_s: float = 150e-6,
+        reply_to: int = 0x80,
+        **kwargs: Any,
+    ) -> None:
+        if not (math.isfinite(spin_s) and 0.0 <= spin_s <= 0.01):
+            raise ValueError(f"spin_s must be 0..0.01 s, got {spin_s!r}")
+        self.link = WireLink(bitrate)  # refuses a bitrate that is not positive and finite
+        self._spin_ns = round(spin_s * 1e9)
+        self.reply_to = reply_to
+        self.reply_gaps_ns: list[int] = []
+        self.late_ns: list[int] = []
+        self._reply_after: int | None = None  # the bus free after the last heard ``reply_to`` frame
+        super().__init__(channel=channel, sock=sock, **kwargs)
+        self.channel_info = f"loopback {channel} with wire time at {bitrate:g} bit/s"
+
+    @staticmethod
+    def _pack_wired(msg: can.Message, deliver_ns: int) -> bytes:
+        cid = msg.arbitration_id | (_EXT if msg.is_extended_id else 0)
+        data = bytes(msg.data)
+        return _WIRED.pack(cid, len(data), data, deliver_ns)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.send_many((msg,))
+
+    def send_many(self, msgs: Sequence[can.Message]) -> None:
+        now = time.monotonic_ns()
+        if self._reply_after is not None:
+            if len(self.reply_gaps_ns) < self.MAX_GAPS:
+                self.reply_gaps_ns.append(max(0, now - self._reply_after))
+            self._reply_after = None
+        wired = self.link.schedule(msgs, now)
+        self._sock.sendall(b"".join([self._pack_wired(m, t) for m, t in wired]))
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        deadline = None if timeout is None else time.monotonic_ns() + max(0, round(timeout * 1e9))
+        while len(self._buf) < _WIRED.size:
+            try:
+                chunk = self._sock.recv(65536, socket.MSG_DONTWAIT)
+                if not chunk:
+                    raise can.CanOperationError("loopback bus: peer closed")
+                self._buf += chunk
+                continue
+            except BlockingIOError:
+                pass
+            left = None if deadline is None else (deadline - time.monotonic_ns()) / 1e9
+            if left is not None and left <= 0:
+                return None, False
+            select.select([self._sock], [], [], left)
+        cid, dlc, data, deliver = _WIRED.unpack_from(self._buf)
+        # Not on the wire's end yet: wait for it, but no longer than the caller's timeout; the frame
+        # stays in the buffer until its time has come.
+        until = deliver if deadline is None else min(deliver, deadline)
+        now = time.monotonic_ns()
+        if until - now > self._spin_ns:
+            time.sleep((until - now - self._spin_ns) / 1e9)
+        while time.monotonic_ns() < until:
+            pass  # the last spin_s: poll, a sleep would wake late
+        if until < deliver:
+            return None, False
+        del self._buf[: _WIRED.size]
+        if len(self.late_ns) < self.MAX_GAPS:
+            self.late_ns.append(time.monotonic_ns() - deliver)
+        self.link.heard(deliver)
+        self._reply_after = self.link.free_ns if cid == self.reply_to else None
+        msg = can.Message(
+            timestamp=time.time(),
+            arbitration_id=cid & ~_EXT,
+            is_extended_id=bool(cid & _EXT),
+            dlc=dlc,
+            data=data[:dlc],
+        )
+        return msg, False

@@ -13,7 +13,10 @@ on an empty wrapped call, is reported and NOT subtracted). Phases, in the order 
 * ``tpdo_end``, ``heartbeat``: the comm monitors' per-cycle close (TpdoWatch.end_cycle, HeartbeatWatch.check);
 * ``decode``: counts → SI, plausibility, the statusword;
 * ``policy``: the whole ``CyclePolicy.step``, and inside it ``tracking``, ``envelope``, ``controller``, ``clamp``;
-* ``encode``: the RPDO frame; ``send``: ``Transport.send`` of it, taps included.
+* ``encode``: the RPDO frame; ``send``: the bus send of it (``Transport._send``: the loop stamps the RPDO's
+  time there and runs the taps after it);
+* after the RPDO: ``taps`` (the RPDO's transport taps: wire meter, raw-frame record) and ``predict`` (the
+  law's deferred work, ``after_command``: the Kalman stage's prediction for the next cycle).
 
 ``host`` is the loop's own figure (``CycleStats``: last TPDO in → RPDO out). Percentiles over cycles
 with all TPDOs. Lockstep gives the same code path as the wall clock, without the host's wake-ups.
@@ -35,6 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import load_config
 from acrobot_hil.runtime import loop as loop_module
 from acrobot_hil.runtime.service import RunOptions, run_service
@@ -51,7 +55,7 @@ PHASES: tuple[str, ...] = (
     "controller",
     "clamp",
 )
-PHASES += ("encode", "send")
+PHASES += ("encode", "send", "taps", "predict")
 
 
 class Probe:
@@ -103,18 +107,21 @@ def instrument(loop: Any, probe: Probe) -> None:
     pol.controller = _Wrapped(pol.controller, "torque", probe.wrap("controller", pol.controller.torque))
     pol.guard = _Wrapped(pol.guard, "apply", probe.wrap("clamp", pol.guard.apply))
     loop.rpdo = _Wrapped(loop.rpdo, "payload", probe.wrap("encode", loop.rpdo.payload))
+    if pol._after_command is not None:
+        pol._after_command = probe.wrap("predict", pol._after_command)
     tp = loop.transport
-    send = tp.send
     rpdo_id = loop.layout.drive_rpdo1.cob_id
-    out = probe.t["send"]
+    # The loop sends the RPDO through ``_send`` and then runs the taps itself (``CyclicLoop._run``).
+    for attr, name in (("_send", "send"), ("_run_taps", "taps")):
+        inner, out = getattr(tp, attr), probe.t[name]
 
-    def timed_send(msg: Any) -> None:
-        t0 = clock()
-        send(msg)
-        if msg.arbitration_id == rpdo_id:
-            out.append(clock() - t0)
+        def timed(msg: Any, *a: Any, _inner: Any = inner, _out: list[int] = out) -> None:
+            t0 = clock()
+            _inner(msg, *a)
+            if msg.arbitration_id == rpdo_id and (not a or a[0] == "tx"):
+                _out.append(clock() - t0)
 
-    tp.send = timed_send
+        setattr(tp, attr, timed)
 
 
 class _Wrapped:
@@ -156,7 +163,8 @@ def one_run(args: argparse.Namespace, probe: Probe, path: Path) -> Any:
 
     loop_module.CyclicLoop.run = run  # type: ignore[method-assign]
     try:
-        return run_service(cfg, RunOptions(out=path, show_status=False), echo=lambda _l: None)
+        opts = RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator)
+        return run_service(cfg, opts, echo=lambda _l: None)
     finally:
         loop_module.CyclicLoop.run = real_run  # type: ignore[method-assign]
 

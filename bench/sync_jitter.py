@@ -31,19 +31,8 @@ from acrobot_hil.bus import open_transport
 from acrobot_hil.cia.sync import SyncCounter
 from acrobot_hil.config.runtime import Scheduling
 from acrobot_hil.runtime.kernel_sync import kernel_sync_support, sync_frames
-from acrobot_hil.runtime.pacer import MonotonicClock, Slot, WallPacer
+from acrobot_hil.runtime.pacer import MonotonicClock, NoHooks, WallPacer
 from acrobot_hil.runtime.scheduling import setup_realtime
-
-
-class _NoHooks:
-    def begin(self, slot: Slot) -> None:
-        pass
-
-    def drain(self, now_s: float) -> None:
-        pass
-
-    def stale(self, msg: can.Message, now_s: float) -> None:
-        pass
 
 
 def _record(iface: str, stop: threading.Event, out: list[float]) -> None:
@@ -78,7 +67,7 @@ def measure(iface: str, mode: str, rate: float, duration: float, load: int) -> d
         if mode == "user":
             pacer = WallPacer(tp, SyncCounter(0), MonotonicClock(), period_ns, 0)
             pacer.start()
-            hooks = _NoHooks()
+            hooks = NoHooks()
             for _ in range(n):
                 pacer.next_slot(hooks)
         else:

@@ -1,5 +1,5 @@
 # configs/paper.yaml under a 150 N·m torque bound: the set-up of the published evidence
-# (bench/evidence/EVIDENCE.md: region of attraction, robustness, the Fig. 4 push).
+# (docs/findings.md: region of attraction, robustness, the Fig. 4 push; bench/evidence/rerun.sh reruns them).
 # The MPC plans, and LQR-I stops integrating, at limits.torque (their torque_limit defaults to
 # it), so this one number bounds the plant's torque and both controllers' designs.
 # Those runs were made on the perfect twin (true plant = this model, exact velocities, ideal motor),
@@ -21,6 +21,12 @@ controller:
     k_d_r: -900.0   # printed negative in section IV; kept literal
     theta_des: 0.0
     r_des: null     # null = fully extended CoM radius (paper-notes)
+
+# The sweeps (roa, robust) hand the exact state to the law, as every published table did: no estimator.
+# configs/paper.yaml runs the laws behind its Kalman stage, about three times the cost per batch step;
+# configs/evidence-150-kalman.yaml is this file with it (docs/findings.md, "How the evidence was measured").
+estimator:
+  kind: none
 
 limits:
   torque: 150.0     # N·m

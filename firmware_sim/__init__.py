@@ -9,6 +9,6 @@ In-process use::
 Command line: ``firmware-sim --help``.
 """
 
-from firmware_sim.emulator import Emulator, EmulatorCounters, TruthSample, decode_truth
+from firmware_sim.emulator import Emulator, EmulatorCounters, Truth, decode_truth
 
-__all__ = ["Emulator", "EmulatorCounters", "TruthSample", "decode_truth"]
+__all__ = ["Emulator", "EmulatorCounters", "Truth", "decode_truth"]

@@ -8,28 +8,21 @@ Cycle semantics (one SYNC = one cycle, see ``firmware_sim.emulator``):
      next cycle is computed, and the inputs are sampled for the TPDOs sent right after.
 So a command received between SYNC k and k+1 takes effect at SYNC k+1; TPDOs sent at SYNC k carry
 the state at SYNC k and the torque applied during the cycle that ended there. Every change of
-``demand`` and every ``Motor.cut`` first calls ``before_torque_change``/``Motor.before_cut``: in
-wall-clock mode the emulator then pins the plant's precomputed ticks at that moment (the change
-acts from the next tick), which is what lets it integrate ahead between SYNCs.
+``demand`` and every cut of the motor current first tells the plant clock (``PlantClock.input_changing``):
+a wall clock then pins the plant's precomputed ticks at that moment (the change acts from the next tick),
+which is what lets it integrate ahead between SYNCs.
 
 Torque flows only in Operation enabled with mode CST (10). Quick stop and the fault reaction ramp
 the demand linearly to zero over ``stop_ramp_cycles`` cycles; disable voltage, shutdown and
-disable operation cut it at once.
-
-Watchdogs (the drive's own, so a dead controller always ends in torque zero):
-  * RPDO deadline: ``rpdo_timeout_cycles`` consecutive SYNCs without an RPDO → EMCY 0x8250;
-  * SYNC loss: in wall-clock mode ``sync_timeout_cycles`` periods without SYNC → EMCY 0x8700;
-    in lockstep mode a wall-clock ``lockstep_sync_timeout_s`` (a dead master sends no SYNC);
-  * heartbeat consumer (0x1016, wall clock in both modes): controller heartbeat lost → EMCY 0x8130.
-Each is armed only while Operation enabled and triggers the 0x6007 reaction. Reactions triggered
-by wall-clock watchdogs in lockstep mode cut torque at once, since no further cycles will come.
+disable operation cut it at once. The drive's watchdogs (RPDO deadline, SYNC loss) are
+``firmware_sim.watchdogs``; its heartbeat consumer (EMCY 0x8130) is the node's. The drive never knows the
+clock mode: what differs is a question to the clock.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from acrobot_hil.cia.cia402 import (
     SW,
@@ -54,11 +47,15 @@ from acrobot_hil.cia.scaling import Scaling
 from acrobot_hil.cia.sdo import SdoAbortCode
 from acrobot_hil.config.bus import BusConfig
 from acrobot_hil.config.emulator import EmulatorConfig
+from firmware_sim.drive_sensing import DriveSensing
 from firmware_sim.motor import Motor
 from firmware_sim.node import Node, SendFn
 from firmware_sim.plant import Plant
-from firmware_sim.sensors import wrap_i32
 from firmware_sim.store import SdoRefusedError, Value
+from firmware_sim.watchdogs import DriveWatchdogs
+
+if TYPE_CHECKING:
+    from firmware_sim.clock import PlantClock
 
 SUPPORTED_MODES = (Mode.CYCLIC_SYNC_TORQUE,)
 _TORQUE_STATES = (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE)
@@ -73,42 +70,27 @@ class Cia402Drive(Node):
         emu: EmulatorConfig,
         plant: Plant,
         motor: Motor,
+        clock: PlantClock,
     ) -> None:
-        super().__init__(bus.drive_node_id, od, send)
+        super().__init__(bus.drive_node_id, od, send, clock)
         self.bus, self.emu = bus, emu
         self.plant, self.motor = plant, motor
-        self.lockstep = emu.clock == "lockstep"
         self.scaling = Scaling.from_bus(bus)
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.transitions: list[tuple[State, State, tuple[int, ...]]] = []
-        # Called before the torque demand changes (wall mode: the plant is brought up to now first).
-        self.before_torque_change: Callable[[], None] | None = None
         self._demand = 0.0  # torque demand (N·m) held over the next cycle
-        # Torque of the motor current over the last cycle (set by the emulator at SYNC): what 0x6077 reports.
-        # The drive measures current, so the motor's lag shows in it and its ripple does not.
-        self.measured_torque = 0.0
-        # Fault injection (faults.torque_actual_at): 0x6077 reports this raw value from then on, while the
-        # torque applied to the plant (and the truth frames) stay what they are: a broken torque sensor.
-        self.torque_actual_override: int | None = None
+        self.sensing = DriveSensing(self.store, plant, motor, self.scaling)  # 0x6064/0x606C/0x6077/0x6078
         self.limit_active = False
         self.error_code = 0
         self.error_register = 0
         self._prev_cw = 0
         self._ramp_from = 0.0
         self._ramp_step = 0
-        self._rpdo_missed = 0
-        self.rpdo_timeout_cycles = bus.rpdo_timeout_cycles
-        self.last_sync_wall: float | None = None
-        self.last_tick_wall: float | None = None
+        self.watchdogs = DriveWatchdogs(self, clock, bus.rpdo_timeout_cycles)
         self.watchdog_events: list[tuple[str, int]] = []  # (kind, sync count) for diagnostics and tests
         self.sync_count = 0
-        self._sample = (0, 0, 0, 0)  # position counts, velocity counts/s, torque ‰, current ‰
         r, h = self.store.read_hooks, self.store.write_hooks
         r[(Obj.STATUSWORD, 0)] = self.statusword
-        r[(Obj.POSITION_ACTUAL, 0)] = lambda: self._sample[0]
-        r[(Obj.VELOCITY_ACTUAL, 0)] = lambda: self._sample[1]
-        r[(Obj.TORQUE_ACTUAL, 0)] = lambda: self._sample[2]
-        r[(Obj.CURRENT_ACTUAL, 0)] = lambda: self._sample[3]
         r[(Obj.ERROR_CODE, 0)] = lambda: self.error_code
         r[(Obj.ERROR_REGISTER, 0)] = lambda: self.error_register
         h[Obj.CONTROLWORD] = self._controlword_hook
@@ -123,9 +105,20 @@ class Cia402Drive(Node):
 
     @demand.setter
     def demand(self, value: float) -> None:
-        if value != self._demand and self.before_torque_change is not None:
-            self.before_torque_change()
+        if value != self._demand:
+            self.clock.input_changing(self._demand)
         self._demand = value
+
+    def _cut(self) -> None:
+        """Power stage off: no current at once."""
+        self.clock.input_changing(self._demand)
+        self.motor.cut()
+
+    def cut_without_clock(self) -> None:
+        """Torque off without telling the clock: the emulator's last resort when the plant bookkeeping
+        may be what failed (the clock's tick grid then no longer describes what the plant got)."""
+        self._demand = 0.0
+        self.motor.cut()
 
     # ---- deployment values (what a commissioned drive has stored) ----------------------------------------
     def apply_deployment(self) -> None:
@@ -146,7 +139,7 @@ class Cia402Drive(Node):
             self.pdo.configure(kind, n, cob if entries else cob | COB_ID_INVALID, entries)
         period_ms = b.cycle_period_us / 1000.0
         s.set(Obj.RPDO_COMM, 5, max(1, math.ceil(b.rpdo_timeout_cycles * period_ms - 1e-9)))
-        self.rpdo_timeout_cycles = b.rpdo_timeout_cycles
+        self.watchdogs.rpdo_timeout_cycles = b.rpdo_timeout_cycles
 
     def on_reset_application(self) -> None:
         b, e, s = self.bus, self.emu, self.store
@@ -159,7 +152,7 @@ class Cia402Drive(Node):
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.transitions.append((State.NOT_READY_TO_SWITCH_ON, State.NOT_READY_TO_SWITCH_ON, (0,)))
         self.demand = 0.0
-        self.motor.cut()
+        self._cut()
         self.error_code = self.error_register = 0
         self._prev_cw = 0
         self._enter(State.SWITCH_ON_DISABLED, (1,))  # initialisation done
@@ -186,7 +179,7 @@ class Cia402Drive(Node):
         if sub == 5:
             assert isinstance(value, int)
             period_ms = self.store.get_int(Obj.COMM_CYCLE_PERIOD) / 1000.0 or self.bus.cycle_period_us / 1000.0
-            self.rpdo_timeout_cycles = 0 if value == 0 else max(1, math.ceil(value / period_ms - 1e-9))
+            self.watchdogs.rpdo_timeout_cycles = 0 if value == 0 else max(1, math.ceil(value / period_ms - 1e-9))
 
     # ---- state machine -----------------------------------------------------------------------------------
     @property
@@ -208,13 +201,12 @@ class Cia402Drive(Node):
         self.state = new
         self.transitions.append((old, new, numbers))
         if new is State.OPERATION_ENABLED:
-            self._rpdo_missed = 0
-            self.last_sync_wall = None  # re-armed by the next SYNC or poll
+            self.watchdogs.arm()
         elif new in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
             self._ramp_from, self._ramp_step = self.demand, 0
         else:
             self.demand = 0.0  # voltage/operation disabled: power stage off at once
-            self.motor.cut()
+            self._cut()
 
     def controlword(self, cw: int) -> None:
         """Process a controlword (from SDO at once, from a synchronous RPDO at SYNC)."""
@@ -246,7 +238,7 @@ class Cia402Drive(Node):
 
     def _finish_fault_reaction(self) -> None:
         self.demand = 0.0
-        self.motor.cut()
+        self._cut()
         self._enter(State.FAULT, (14,))
 
     def abort_connection(self, code: int, immediate: bool) -> None:
@@ -279,7 +271,7 @@ class Cia402Drive(Node):
         self.limit_active = clamped != raw or abs(tau) > self.motor.torque_limit
         return tau
 
-    def _cycle(self) -> None:
+    def cycle(self) -> None:
         """One drive cycle: ramps, automatic transitions, the torque demand for the next cycle."""
         if self.state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
             self._ramp_step += 1
@@ -301,67 +293,20 @@ class Cia402Drive(Node):
     # ---- SYNC --------------------------------------------------------------------------------------------
     def sync_begin(self, counter: int | None, now: float) -> None:
         self.sync_count += 1
-        self.last_sync_wall = now
-        if self.state is State.OPERATION_ENABLED and self.rpdo_timeout_cycles > 0:
-            self._rpdo_missed = 0 if self.rpdo_since_sync else self._rpdo_missed + 1
-            if self._rpdo_missed >= self.rpdo_timeout_cycles:
-                self._rpdo_missed = 0
-                self.abort_connection(EmcyCode.RPDO_TIMEOUT, immediate=False)
+        self.watchdogs.at_sync(now, self.rpdo_since_sync)
 
     def sync_end(self, counter: int | None, now: float) -> None:
-        self._cycle()
-        self.last_tick_wall = now
-        self.sample()
+        self.cycle()
+        self.watchdogs.cycled(now)
+        self.sensing.sample()
 
-    def sample(self) -> None:
-        plant, sc = self.plant, self.scaling
-        s = plant.state
-        tau = self.measured_torque
-        rated_current = self.store.get_int(Obj.RATED_CURRENT) / 1000.0 or 1.0
-        override = self.torque_actual_override
-        if plant.sensors is None or plant.filters is None:  # perfect twin: exact position and velocity
-            position, velocity = sc.rad_to_drive_counts(s.theta_a), sc.rad_s_to_drive_velocity(s.omega_a)
-        else:  # the firmware's: the counts it reads, and the velocity differenced from them (never ω)
-            position = wrap_i32(plant.sensors.counts(plant.n, s)[0])
-            velocity = sc.rad_s_to_drive_velocity(plant.filters.drive.velocity)
-        self._sample = (
-            position,
-            velocity,
-            sc.torque_to_permille(tau) if override is None else override,
-            max(-32768, min(32767, round(tau / self.motor.kt_joint / rated_current * 1000.0))),
-        )
-
-    # ---- wall-clock watchdogs ----------------------------------------------------------------------------
+    # ---- controller loss -----------------------------------------------------------------------------------
     def heartbeat_lost(self, node_id: int, now: float) -> None:
-        self.abort_connection(EmcyCode.HEARTBEAT, immediate=self.lockstep)
+        self.abort_connection(EmcyCode.HEARTBEAT, immediate=self.clock.cuts_at_once)
 
     def poll(self, now: float) -> None:
-        self._wall_watchdogs(now)
+        self.watchdogs.between_syncs(now)
         super().poll(now)  # after the watchdogs, so their EMCYs leave in this same poll
-
-    def _wall_watchdogs(self, now: float) -> None:
-        if self.state is State.OPERATION_ENABLED:
-            if self.last_sync_wall is None:
-                self.last_sync_wall = now
-            timeout = (
-                self.emu.lockstep_sync_timeout_s
-                if self.lockstep
-                else self.bus.sync_timeout_cycles * self.bus.cycle_period_us * 1e-6
-            )
-            if now - self.last_sync_wall > timeout:
-                self.last_sync_wall = now
-                self.abort_connection(EmcyCode.SYNC_CONTROLLER, immediate=self.lockstep)
-        if not self.lockstep and self.state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
-            # No SYNC is coming: the drive's own cycle clock keeps the ramp going.
-            period = self.bus.cycle_period_us * 1e-6
-            if self.last_tick_wall is None:
-                self.last_tick_wall = now
-            while now - self.last_tick_wall >= 1.5 * period and self.state in (
-                State.QUICK_STOP_ACTIVE,
-                State.FAULT_REACTION_ACTIVE,
-            ):
-                self.last_tick_wall += period
-                self._cycle()
 
     def on_leave_operational(self) -> None:
         if self.state in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):

@@ -14,7 +14,7 @@ optional) and the speed is differenced from them over ``emulator.sensing.velocit
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from acrobot_hil.cia.cia402 import Obj
 from acrobot_hil.cia.cob import tpdo_cob_id
@@ -25,12 +25,15 @@ from firmware_sim.node import Node, SendFn
 from firmware_sim.plant import Plant
 from firmware_sim.store import SdoRefusedError, Value
 
+if TYPE_CHECKING:
+    from firmware_sim.clock import PlantClock
+
 _TWO_PI = 2.0 * math.pi
 
 
 class EncoderNode(Node):
-    def __init__(self, od: Any, send: SendFn, bus: BusConfig, plant: Plant) -> None:
-        super().__init__(bus.encoder_node_id, od, send)
+    def __init__(self, od: Any, send: SendFn, bus: BusConfig, plant: Plant, clock: PlantClock) -> None:
+        super().__init__(bus.encoder_node_id, od, send, clock)
         self.bus, self.plant = bus, plant
         self.offset = 0  # counts added by the preset
         self.glitch_counts = 0  # added to the next sample only (fault injection)

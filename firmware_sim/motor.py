@@ -8,8 +8,6 @@ torque constant and gear, and the cut of the power stage.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 from acrobot_hil.closedloop.actuation import MotorLag, lag_gain, ripple, saturate
 from acrobot_hil.config.emulator import MotorModel
 
@@ -30,7 +28,6 @@ class Motor:
         self._lag = MotorLag(self.time_constant, step)
         self._lag_step = step
         self.limited = False  # the last demand hit the current limit
-        self.before_cut: Callable[[], None] | None = None  # wall mode: the plant is brought up to now first
 
     @property
     def ideal(self) -> bool:
@@ -74,7 +71,5 @@ class Motor:
         self._lag.update(self._demand_current(tau_demand))
 
     def cut(self) -> None:
-        """Power stage off: no current at once."""
-        if self.before_cut is not None:
-            self.before_cut()
+        """Power stage off: no current at once (the drive tells the plant clock first)."""
         self.current = 0.0

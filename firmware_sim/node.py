@@ -10,25 +10,28 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
 from acrobot_hil.cia import cob
-from acrobot_hil.cia.emcy import EmcyCode, ErrorRegister, emcy_message
+from acrobot_hil.cia.emcy import EmcyCode, ErrorRegister
 from acrobot_hil.cia.nmt import (
     NmtCommand,
     NmtState,
     bootup_message,
     decode_heartbeat,
-    decode_heartbeat_consumer_entry,
     heartbeat_message,
 )
-from acrobot_hil.cia.pdo import COB_ID_INVALID
 from acrobot_hil.cia.sdo import SdoAbortCode
+from firmware_sim.emcy_producer import EmcyProducer
+from firmware_sim.heartbeat import HeartbeatConsumer
 from firmware_sim.pdo_config import PdoConfig, PdoRuntime
 from firmware_sim.sdo_server import SdoServer
 from firmware_sim.store import ObjectStore, SdoRefusedError
+
+if TYPE_CHECKING:
+    from firmware_sim.clock import PlantClock
 
 SendFn = Callable[[can.Message, str], None]  # (frame, kind: "pdo"|"emcy"|"heartbeat"|"sdo"|"bootup")
 
@@ -39,9 +42,7 @@ COMM_CYCLE_PERIOD = 0x1006
 # single write cannot hand the lockstep plant hours of integration per SYNC.
 COMM_CYCLE_MIN_US = 100
 COMM_CYCLE_MAX_US = 100_000
-HB_CONSUMER = 0x1016
 HB_PRODUCER = 0x1017
-EMCY_INHIBIT = 0x1015
 STATS = 0x2000
 
 
@@ -56,30 +57,10 @@ class NodeCounters:
     emcy_suppressed: int = 0
 
 
-class HeartbeatMonitor:
-    """One 0x1016 entry: armed by the first heartbeat, fires once per loss."""
-
-    def __init__(self, node_id: int, timeout_ms: int) -> None:
-        self.node_id, self.timeout_ms = node_id, timeout_ms
-        self.last_seen: float | None = None
-        self.lost = False
-
-    def seen(self, now: float) -> None:
-        self.last_seen, self.lost = now, False
-
-    def check(self, now: float) -> bool:
-        """True exactly once when the heartbeat has been missing longer than the timeout."""
-        if self.timeout_ms == 0 or self.last_seen is None or self.lost:
-            return False
-        if now - self.last_seen > self.timeout_ms / 1000.0:
-            self.lost = True
-            return True
-        return False
-
-
 class Node:
-    def __init__(self, node_id: int, od: Any, send: SendFn, sdo_timeout: float = 1.0) -> None:
+    def __init__(self, node_id: int, od: Any, send: SendFn, clock: PlantClock, sdo_timeout: float = 1.0) -> None:
         self.node_id = node_id
+        self.clock = clock  # time and the plant's advance: the node never learns the clock mode
         self.store = ObjectStore(od)
         self.pdo = PdoConfig(self.store)
         self._send_fn = send
@@ -87,13 +68,11 @@ class Node:
         self.nmt_state = NmtState.BOOTUP
         self.counters = NodeCounters()
         self.heartbeat_enabled = True  # fault injection switches this off
-        self.monitors: dict[int, HeartbeatMonitor] = {}
+        self.heartbeats = HeartbeatConsumer(self.store, clock)  # 0x1016 (installs its write hook)
         self._next_heartbeat = 0.0
-        self._emcy_queue: list[tuple[int, int, bytes]] = []
-        self._last_emcy = -1e9
+        self.emcy_producer = EmcyProducer(node_id, self.store, lambda m: self._send(m, "emcy"), self.counters)
         self.rpdo_since_sync = False  # an RPDO of valid length arrived since the last SYNC
         self._pending_rpdo: dict[int, tuple[PdoRuntime, tuple[int | float | bool, ...]]] = {}
-        self.store.write_hooks[HB_CONSUMER] = self._hb_consumer_hook
         self.store.write_hooks[COMM_CYCLE_PERIOD] = self._comm_cycle_hook
         self.store.read_hooks[(STATS, 1)] = lambda: self.counters.malformed
         self.store.read_hooks[(STATS, 2)] = lambda: self.counters.unknown_cob_id
@@ -131,29 +110,7 @@ class Node:
         if self.nmt_state not in (NmtState.PRE_OPERATIONAL, NmtState.OPERATIONAL):
             self.counters.emcy_suppressed += 1
             return
-        reg = register_bits | (ErrorRegister.GENERIC if code != EmcyCode.NO_ERROR and register_bits else 0)
-        if any(q[0] == code for q in self._emcy_queue) or len(self._emcy_queue) >= 8:
-            self.counters.emcy_suppressed += 1  # the same error is already waiting: coalesce
-            return
-        self._emcy_queue.append((code, reg, data))
-
-    def _flush_emcy(self, now: float) -> None:
-        inhibit = self.store.get_int(EMCY_INHIBIT) * 1e-4
-        while self._emcy_queue and now - self._last_emcy >= inhibit:
-            code, reg, data = self._emcy_queue.pop(0)
-            cob_value = self.store.get_int(0x1014)
-            if cob_value & COB_ID_INVALID:
-                continue
-            self._send(
-                can.Message(
-                    arbitration_id=cob_value & 0x7FF,
-                    is_extended_id=False,
-                    data=emcy_message(self.node_id, code, reg, data).data,
-                ),
-                "emcy",
-            )
-            self.counters.emcy_sent += 1
-            self._last_emcy = now
+        self.emcy_producer.queue(code, register_bits, data)
 
     # ---- NMT -----------------------------------------------------------------------------------------------
     def boot(self, now: float) -> None:
@@ -166,9 +123,9 @@ class Node:
         self.store.reset_range(0x1000, 0x1FFF)
         self.apply_deployment()
         self.pdo.dirty = True
-        self._rebuild_monitors()
+        self.heartbeats.rebuild()
         self._pending_rpdo.clear()
-        self._emcy_queue.clear()
+        self.emcy_producer.clear()
         self.nmt_state = NmtState.BOOTUP
         self._send(bootup_message(self.node_id), "bootup")
         self.nmt_state = NmtState.PRE_OPERATIONAL
@@ -198,32 +155,6 @@ class Node:
             self.on_leave_operational()
 
     # ---- heartbeat -----------------------------------------------------------------------------------------
-    def _rebuild_monitors(self) -> None:
-        self.monitors = {}
-        od: Any = self.store.od
-        if HB_CONSUMER not in od:
-            return
-        for sub in od[HB_CONSUMER]:
-            if sub == 0:
-                continue
-            node, ms = decode_heartbeat_consumer_entry(self.store.get_int(HB_CONSUMER, sub))
-            if node != 0 and ms != 0:
-                self.monitors[node] = HeartbeatMonitor(node, ms)
-
-    def _hb_consumer_hook(self, index: int, sub: int, value: object) -> None:
-        assert isinstance(value, int)
-        if sub == 0:
-            return
-        node, ms = decode_heartbeat_consumer_entry(value)
-        for other in self.store.od[HB_CONSUMER]:
-            if other in (0, sub):
-                continue
-            other_node, other_ms = decode_heartbeat_consumer_entry(self.store.get_int(HB_CONSUMER, other))
-            if node != 0 and ms != 0 and other_node == node and other_ms != 0:
-                raise SdoRefusedError(0x06040043)  # the same node monitored twice
-        self.store.set(index, sub, value)
-        self._rebuild_monitors()
-
     def _comm_cycle_hook(self, index: int, sub: int, value: object) -> None:
         assert isinstance(value, int)
         if value != 0 and not COMM_CYCLE_MIN_US <= value <= COMM_CYCLE_MAX_US:
@@ -247,7 +178,7 @@ class Node:
                 self.sdo.handle(data, now)
             return True
         if cob.Function.HEARTBEAT < can_id <= cob.Function.HEARTBEAT + 127:
-            mon = self.monitors.get(can_id - cob.Function.HEARTBEAT)
+            mon = self.heartbeats.monitors.get(can_id - cob.Function.HEARTBEAT)
             if mon is None:
                 return False
             if decode_heartbeat(data) is None:
@@ -347,11 +278,10 @@ class Node:
             if self.heartbeat_enabled:
                 self._send(heartbeat_message(self.node_id, self.nmt_state), "heartbeat")
             self._next_heartbeat = max(self._next_heartbeat + period_ms / 1000.0, now)
-        for mon in self.monitors.values():
-            if mon.check(now):
-                self.heartbeat_lost(mon.node_id, now)
-        if self._emcy_queue:
-            self._flush_emcy(now)
+        for node_id in self.heartbeats.lost(now):
+            self.heartbeat_lost(node_id, now)
+        if self.emcy_producer.pending:
+            self.emcy_producer.flush(now)
         self.sdo.poll(now)
         if self.nmt_state is NmtState.OPERATIONAL:
             for rt in self.pdo.tpdos:

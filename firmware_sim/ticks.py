@@ -2,9 +2,9 @@
 
 The plant advances on ticks n = 0, 1, 2, ... at wall time ``wall0 + n·h`` (plant time ``t0 + n·h``),
 ``h`` = the plant's RK4 sub-step: the drive's inner loop rate. Between two changes of the torque
-input (drive demand, motor cut) every future tick is already determined, so the emulator computes
+input (drive demand, motor cut) every future tick is already determined, so the wall clock computes
 them ahead while it has nothing else to do, and a SYNC only has to pick one (see
-``firmware_sim.emulator`` for the timing semantics built on ``latch``/``settle``).
+``firmware_sim.clock.WallClock``, which owns this grid, for the timing semantics built on ``latch``/``settle``).
 
 Ticks kept: from the *head* (the plant state the nodes see, ``plant.state``/``plant.t``) to the
 *frontier* (the last tick computed). The ``Motor`` object holds the current at the frontier, so a

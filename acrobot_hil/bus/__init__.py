@@ -44,9 +44,6 @@ class Transport(ABC):
         """Register ``tap(msg, "tx"|"rx")``, called inline for every frame."""
         self._taps = [*self._taps, tap]
 
-    def remove_tap(self, tap: FrameTap) -> None:
-        self._taps = [t for t in self._taps if t is not tap]
-
     def _run_taps(self, msg: can.Message, direction: str) -> None:
         for tap in self._taps:
             try:

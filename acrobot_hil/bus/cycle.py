@@ -18,16 +18,43 @@ from their content), e.g. one cycle's frames from a log.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 from acrobot_hil.bus.wire import IFS_BITS, FrameLike, message_bits, unstuffed_bits, worst_case_bits
 
-if TYPE_CHECKING:
-    from acrobot_hil.runtime.layout import BusLayout
+__all__ = ["CycleLayout", "CycleWire", "layout_bound", "layout_worst_case", "of_frames"]
 
-__all__ = ["CycleWire", "layout_bound", "layout_worst_case", "of_frames"]
+
+# What the bound reads of a PDO layout (``runtime.layout.BusLayout`` has it): described here, so that the
+# bus, the lowest layer, names nothing above it.
+class _Payload(Protocol):
+    @property
+    def size(self) -> int: ...
+
+
+class _Pdo(Protocol):
+    @property
+    def map(self) -> _Payload: ...
+
+
+class _BusSettings(Protocol):
+    @property
+    def bitrate(self) -> int | None: ...
+    @property
+    def sync_counter_overflow(self) -> int: ...
+
+
+class CycleLayout(Protocol):
+    """The cycle's frames as configured: SYNC (with its counter or not), the TPDOs and the drive's RPDO."""
+
+    @property
+    def bus(self) -> _BusSettings: ...
+    @property
+    def tpdos(self) -> Sequence[_Pdo]: ...
+    @property
+    def drive_rpdo1(self) -> _Pdo: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,31 +102,31 @@ def _check_rate(bitrate: float | None) -> float:
     return float(bitrate)
 
 
-def _sync_len(layout: BusLayout) -> int:
+def _sync_len(layout: CycleLayout) -> int:
     return 1 if layout.bus.sync_counter_overflow else 0  # 0x1019 > 0: SYNC carries its counter
 
 
-def layout_bound(layout: BusLayout, bitrate: float | None = None) -> CycleWire:
+def _layout_cycle(layout: CycleLayout, bitrate: float | None, bits: Callable[[int], int]) -> CycleWire:
+    """The configured layout's SYNC, TPDOs and RPDO with ``bits(payload length)`` each, at ``bitrate``
+    (default ``bus.bitrate``)."""
+    rate = _check_rate(layout.bus.bitrate if bitrate is None else bitrate)
+    return CycleWire(
+        rate,
+        bits(_sync_len(layout)),
+        tuple(bits(p.map.size) for p in layout.tpdos),
+        bits(layout.drive_rpdo1.map.size),
+    )
+
+
+def layout_bound(layout: CycleLayout, bitrate: float | None = None) -> CycleWire:
     """The lower bound for the configured layout at ``bitrate`` (default ``bus.bitrate``): every frame
     without a single stuff bit."""
-    rate = _check_rate(layout.bus.bitrate if bitrate is None else bitrate)
-    return CycleWire(
-        rate,
-        unstuffed_bits(_sync_len(layout)),
-        tuple(unstuffed_bits(p.map.size) for p in layout.tpdos),
-        unstuffed_bits(layout.drive_rpdo1.map.size),
-    )
+    return _layout_cycle(layout, bitrate, unstuffed_bits)
 
 
-def layout_worst_case(layout: BusLayout, bitrate: float | None = None) -> CycleWire:
+def layout_worst_case(layout: CycleLayout, bitrate: float | None = None) -> CycleWire:
     """The same frames with the most stuff bits their length allows (Davis et al. 2007)."""
-    rate = _check_rate(layout.bus.bitrate if bitrate is None else bitrate)
-    return CycleWire(
-        rate,
-        worst_case_bits(_sync_len(layout)),
-        tuple(worst_case_bits(p.map.size) for p in layout.tpdos),
-        worst_case_bits(layout.drive_rpdo1.map.size),
-    )
+    return _layout_cycle(layout, bitrate, worst_case_bits)
 
 
 def of_frames(sync: FrameLike, tpdos: Sequence[FrameLike], rpdo: FrameLike, bitrate: float) -> CycleWire:
@@ -110,7 +137,10 @@ def of_frames(sync: FrameLike, tpdos: Sequence[FrameLike], rpdo: FrameLike, bitr
 
 
 def _main(argv: Sequence[str] | None = None) -> int:
-    """``python -m acrobot_hil.bus.cycle [--config F] [--bitrate B]``: the configured cycle's wire time."""
+    """``python -m acrobot_hil.bus.cycle [--config F] [--bitrate B]``: the configured cycle's wire time.
+
+    The one place in ``bus`` that names the layers above it (the config and its layout), imported here
+    only: a command-line entry composes them; the library above does not depend on it."""
     import argparse
     import sys
 

@@ -13,7 +13,7 @@ the last CRC bit is sent too when those five end the CRC. The CRC delimiter, ACK
 form and never stuffed. Every frame is followed by the 3-bit interframe space (intermission) before
 the next one can start, so ``frame_bits`` counts it: it is bus time the next frame cannot use.
 
-The stuff bits are counted from the frame's actual bit sequence, CRC-15 included (computed here,
+The stuff bits are counted from the frame's actual bit sequence, CRC-15 included (``bus.crc15``,
 polynomial 0x4599, initial value 0, over SOF..data without stuff bits), so the count is exact, not
 the worst-case bound. ``worst_case_bits`` / ``unstuffed_bits`` are the usual bounds for reference
 (Davis, Burns, Bril, Lukkien 2007, "Controller Area Network (CAN) schedulability analysis: refuted,
@@ -30,6 +30,8 @@ from collections.abc import Sequence
 from functools import lru_cache
 from typing import Protocol
 
+from acrobot_hil.bus.crc15 import CRC15_POLY, CRC15_TABLE, crc15, crc15_bits, crc15_bytes
+
 __all__ = [
     "CRC15_POLY",
     "IFS_BITS",
@@ -45,7 +47,6 @@ __all__ = [
     "worst_case_bits",
 ]
 
-CRC15_POLY = 0x4599  # x^15 + x^14 + x^10 + x^8 + x^7 + x^4 + x^3 + 1
 IFS_BITS = 3  # interframe space (intermission) after every frame
 # Fixed-form tail: CRC delimiter 1, ACK slot 1, ACK delimiter 1, EOF 7.
 _TAIL_BITS = 10
@@ -66,48 +67,10 @@ class FrameLike(Protocol):
     data: bytearray
 
 
-def _crc_table() -> tuple[int, ...]:
-    # CRC-15 one byte (eight bits, MSB first) at a time: the same register update as the
-    # bit-serial definition, eight steps folded into one table look-up.
-    table = []
-    for byte in range(256):
-        crc = byte << 7
-        for _ in range(8):
-            crc = ((crc << 1) ^ CRC15_POLY) if crc & 0x4000 else (crc << 1)
-        table.append(crc & 0x7FFF)
-    return tuple(table)
-
-
-_TABLE = _crc_table()
-
-
-def _crc_bits(crc: int, value: int, nbits: int) -> int:
-    """Advance the CRC-15 register over the ``nbits`` low bits of ``value``, MSB first (ISO 11898-1 §10.4.2.6)."""
-    for i in range(nbits - 1, -1, -1):
-        nxt = ((value >> i) & 1) ^ ((crc >> 14) & 1)
-        crc = (crc << 1) & 0x7FFF
-        if nxt:
-            crc ^= CRC15_POLY
-    return crc
-
-
-def _crc_bytes(crc: int, data: bytes | bytearray) -> int:
-    for byte in data:
-        crc = ((crc << 8) & 0x7FFF) ^ _TABLE[((crc >> 7) ^ byte) & 0xFF]
-    return crc
-
-
 @lru_cache(maxsize=1024)
 def _header_crc(head: int, nhead: int) -> int:
     # SOF..DLC repeats for every frame of one COB-ID: its 19 (39) bit-serial steps are cached.
-    return _crc_bits(0, head, nhead)
-
-
-def crc15(value: int, nbits: int) -> int:
-    """CAN CRC-15 of a bit string given as an integer of ``nbits`` bits (MSB first)."""
-    if nbits < 0 or value < 0 or value >> nbits:
-        raise ValueError(f"value does not fit in {nbits} bits")
-    return _crc_bits(0, value, nbits)
+    return crc15_bits(0, head, nhead)
 
 
 def _check(arbitration_id: int, length: int, extended: bool, dlc: int | None) -> int:
@@ -151,7 +114,7 @@ def stuffed_region(
     payload = b"" if remote else bytes(data)
     dlc = _check(arbitration_id, len(data), extended, dlc)
     head, nhead = _header(arbitration_id, extended, remote, dlc)
-    crc = _crc_bytes(_header_crc(head, nhead), payload)
+    crc = crc15_bytes(_header_crc(head, nhead), payload)
     nbits = nhead + 8 * len(payload)
     bits = (head << (8 * len(payload))) | int.from_bytes(payload, "big") if payload else head
     return (bits << 15) | crc, nbits + 15
@@ -222,7 +185,7 @@ def _after_header(arbitration_id: int, extended: bool, remote: bool, dlc: int) -
     for i in range(nhead - 1, -1, -1):
         state, k = _stuff_step(state, (head >> i) & 1)
         stuffed += k
-    return _crc_bits(0, head, nhead), state, stuffed, nhead
+    return crc15_bits(0, head, nhead), state, stuffed, nhead
 
 
 @lru_cache(maxsize=4096)
@@ -230,7 +193,7 @@ def _exact(arbitration_id: int, data: bytes, extended: bool, remote: bool, dlc: 
     # One pass over the data bytes, CRC and stuffing together (byte tables), from the cached header
     # state; then the 15 CRC bits. Equal to stuffing ``stuffed_region`` bit by bit (tests/bus check it).
     crc, state, stuffed, nbits = _after_header(arbitration_id, extended, remote, dlc)
-    table, stuff = _TABLE, _STUFF
+    table, stuff = CRC15_TABLE, _STUFF
     for byte in data:
         crc = ((crc << 8) & 0x7FFF) ^ table[((crc >> 7) ^ byte) & 0xFF]
         state, k = stuff[state][byte]

@@ -16,7 +16,7 @@ counts/s, far inside INTEGER32, with a resolution of 4.8e-5 and 9.6e-5 rad/s.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 _TWO_PI = 2.0 * math.pi
 
@@ -25,14 +25,58 @@ def _wrap_i32(v: int) -> int:
     return (v + 0x80000000) % 0x100000000 - 0x80000000
 
 
+INT16_MIN, INT16_MAX = -32768, 32767
+
+
 @dataclass(frozen=True, slots=True)
-class Scaling:
+class TorqueScale:
+    """N·m ↔ the drive's torque unit: per mille of rated torque (CiA-402 0x6071/0x6077/0x6072 of 0x6076).
+
+    The one implementation of the torque unit: the host's RPDO encoder and torque-tracking check
+    (``acrobot_hil.command``, which re-exports it), ``DeviceUnits`` and through it the emulator."""
+
+    rated_torque: float  # N·m that 1000 per mille stands for
+
+    def __post_init__(self) -> None:
+        if not (self.rated_torque > 0.0 and math.isfinite(self.rated_torque)):
+            raise ValueError(f"rated torque must be positive and finite, got {self.rated_torque}")
+
+    @property
+    def resolution(self) -> float:
+        """N·m per per-mille step: the command quantisation the bus adds."""
+        return self.rated_torque / 1000.0
+
+    def to_permille(self, tau: float) -> int:
+        """Nearest per-mille value, saturated to int16. Non-finite input gives 0: never a wild command."""
+        if not math.isfinite(tau):
+            return 0
+        value = round(tau * 1000.0 / self.rated_torque)
+        return INT16_MIN if value < INT16_MIN else INT16_MAX if value > INT16_MAX else value
+
+    def to_newton_metre(self, permille: int) -> float:
+        return permille * self.rated_torque / 1000.0
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceUnits:
+    """The devices' raw units on the bus ↔ SI, uncalibrated: every drive and encoder object listed above,
+    both ways, as the firmware (the emulator) and the bus models see them.
+
+    One of three conversions with three jobs: this one (the wire's units, for whoever stands at a device);
+    ``joint.JointScale`` (one joint's counts to the host's calibrated angle: sign and zero offset, which a
+    device never applies); ``TorqueScale`` (the torque unit, which this class uses rather than repeats).
+    ``Scaling`` is this class's former name, kept for the emulator and the test bus models."""
+
     drive_counts_per_rev: int
     encoder_counts_per_rev: int
     rated_torque: float  # N·m at the joint
+    torque: TorqueScale = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "torque", TorqueScale(self.rated_torque))
 
     @classmethod
-    def from_bus(cls, bus: object) -> Scaling:
+    def from_bus(cls, bus: object) -> DeviceUnits:
         """From a ``BusConfig`` (any object with the three attributes)."""
         return cls(
             int(getattr(bus, "drive_counts_per_rev")),  # noqa: B009 - duck-typed on purpose
@@ -42,13 +86,11 @@ class Scaling:
 
     # torque ------------------------------------------------------------------------------------------------
     def torque_to_permille(self, tau: float) -> int:
-        """N·m → INTEGER16 per-mille of rated torque (rounded, saturated to the type)."""
-        if not math.isfinite(tau):
-            return 0
-        return max(-32768, min(32767, round(tau * 1000.0 / self.rated_torque)))
+        """N·m → INTEGER16 per-mille of rated torque (rounded, saturated to the type; non-finite → 0)."""
+        return self.torque.to_permille(tau)
 
     def permille_to_torque(self, raw: int) -> float:
-        return raw * self.rated_torque / 1000.0
+        return self.torque.to_newton_metre(raw)
 
     # drive (active joint) ----------------------------------------------------------------------------------
     def drive_counts_to_rad(self, counts: int) -> float:
@@ -76,3 +118,8 @@ class Scaling:
 
     def rad_s_to_encoder_speed(self, omega: float) -> int:
         return _wrap_i32(math.floor(omega * self.encoder_counts_per_rev / _TWO_PI + 0.5))
+
+
+Scaling = DeviceUnits  # the former name (firmware_sim, tests/runtime's bus models, acrobot_hil.cia's exports)
+
+__all__ = ["DeviceUnits", "Scaling", "TorqueScale"]

@@ -8,14 +8,16 @@ measurement, on three COB-IDs outside the CANopen ranges this network uses:
   0x7A2  τ applied, SYNC k   float32 (N·m, at the joint), uint32 (SYNCs received, mod 2^32)
 
 The controller never feeds them to its control law (``runtime.feedback`` routes them to the log
-only); the capture importer and the tests decode them with the same structs.
+only); the capture importer and the tests decode them with the same structs. ``Truth`` is the one type of a
+SYNC's ground truth at both ends: the emulator builds one per SYNC, the controller's frame router fills
+one from the frames.
 """
 
 from __future__ import annotations
 
 import struct
 from collections.abc import Mapping
-from typing import NamedTuple
+from dataclasses import dataclass
 
 from acrobot_hil.cia.cob import TRUTH_COB_ID_BASE
 
@@ -26,15 +28,23 @@ TRUTH_PAIR = struct.Struct("<ff")  # 0x7A0 and 0x7A1: two float32
 TRUTH_TAU = struct.Struct("<fL")  # 0x7A2: float32 torque, uint32 SYNC count
 
 
-class TruthValues(NamedTuple):
-    """One SYNC's ground truth as carried by the frames (float32 precision)."""
+@dataclass(slots=True)
+class Truth:
+    """One SYNC's ground truth: joint state (rad, rad/s), the torque applied over the cycle that ended at
+    the SYNC (N·m at the joint, ripple included), the SYNC count, and the plant time (s).
 
-    theta_p: float
-    theta_a: float
-    omega_p: float
-    omega_a: float
-    tau: float
-    sync: int
+    Mutable, because the controller's router completes one in place, frame by frame (no allocation per
+    cycle); the emulator makes a new one per SYNC. From the frames the values have float32 precision, the
+    count is mod 2^32, and ``t`` is None: the frames do not carry the plant time.
+    """
+
+    theta_p: float = 0.0
+    theta_a: float = 0.0
+    omega_p: float = 0.0
+    omega_a: float = 0.0
+    tau: float = 0.0
+    sync_count: int = 0
+    t: float | None = None
 
 
 def is_truth_cob_id(cob_id: int) -> bool:
@@ -52,7 +62,7 @@ def encode_truth(
     )
 
 
-def decode_truth(frames: Mapping[int, bytes]) -> TruthValues | None:
+def decode_truth(frames: Mapping[int, bytes]) -> Truth | None:
     """The truth from its three frames keyed by COB-ID; None if one is missing or has the wrong length."""
     try:
         tp, ta = TRUTH_PAIR.unpack(frames[TRUTH_ANGLES_COB_ID])
@@ -60,4 +70,4 @@ def decode_truth(frames: Mapping[int, bytes]) -> TruthValues | None:
         tau, sync = TRUTH_TAU.unpack(frames[TRUTH_TAU_COB_ID])
     except (KeyError, struct.error):
         return None
-    return TruthValues(tp, ta, wp, wa, tau, sync)
+    return Truth(tp, ta, wp, wa, tau, sync)

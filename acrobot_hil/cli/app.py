@@ -56,6 +56,9 @@ app.command("margins")(margins)
 from acrobot_hil.cli.identify_cmd import identify  # noqa: E402
 
 app.command("identify")(identify)
+from acrobot_hil.cli.controllers import controllers  # noqa: E402
+
+app.command("controllers")(controllers)
 
 
 def _version_callback(value: bool) -> None:

@@ -19,7 +19,7 @@ def audit(
     as_json: Annotated[bool, typer.Option("--json", help="Print the checks as JSON.")] = False,
 ) -> None:
     """Check a log against the safety limits; exit 0 when every check passes, 1 on a violation, 2 if unreadable."""
-    from acrobot_hil.audit.checks import AuditInputError, audit_log
+    from acrobot_hil.audit.runner import AuditInputError, audit_log
     from acrobot_hil.config import ConfigError, load_config
     from acrobot_hil.recorder.reader import LogError
 

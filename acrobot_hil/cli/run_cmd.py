@@ -80,8 +80,10 @@ def run(
     ] = None,
 ) -> None:
     """Boot the drive and encoder, balance the Acrobot, stop safely, and log everything to MCAP."""
+    from acrobot_hil.cli.emulator import builtin_emulator
     from acrobot_hil.live.server import LiveAddress, parse_address
-    from acrobot_hil.runtime.service import RunOptions, format_summary, run_service
+    from acrobot_hil.runtime.service import RunOptions, run_service
+    from acrobot_hil.runtime.service_summary import format_summary
 
     live_address: LiveAddress | None = None
     if live_at is not None and not live:
@@ -129,7 +131,13 @@ def run(
     if (note := torque_bound_note(cfg)) is not None:
         typer.echo(note, err=True)  # the controller's own |τ_a| bound is below limits.torque
     opts = RunOptions(
-        interface=interface, channel=iface, out=path, dry_run=dry_run, show_status=status, live=live_address
+        interface=interface,
+        channel=iface,
+        out=path,
+        dry_run=dry_run,
+        show_status=status,
+        live=live_address,
+        emulator_factory=builtin_emulator,  # used only when no bus is named
     )
     outcome = run_service(cfg, opts, echo=lambda line: typer.echo(line, err=True))
     if outcome.summary:

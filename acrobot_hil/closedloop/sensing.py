@@ -112,10 +112,6 @@ class DelayLine:
         self._len = int(d.max(initial=0)) + 1
         self.reset(initial)
 
-    @property
-    def max_delay(self) -> int:
-        return self._len - 1
-
     def reset(self, initial: Any) -> None:
         self._k = 0
         if self._per_case:
@@ -138,9 +134,6 @@ class DelayLine:
             return np.moveaxis(self._buf[rows, ..., self._cases], 0, -1)
         self._buf[k % self._len] = value
         return self._buf[(k - int(self._delay)) % self._len]
-
-
-MeasurementDelay = DelayLine
 
 
 def add_noise(x: Num, std: Num, rng: np.random.Generator | None, xp: ModuleType = math, *, always: bool = False) -> Num:

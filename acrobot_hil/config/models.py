@@ -12,6 +12,7 @@ from typing import Literal
 
 from pydantic import Field, PositiveFloat, model_validator
 
+from acrobot_hil.config.adaptive import AdaptiveSettings
 from acrobot_hil.config.base import MAX_SIM_DURATION, NonNegFloat, StrictModel
 from acrobot_hil.config.estimator import EstimatorSettings
 from acrobot_hil.config.lqr_integral import LqrIntegralGains
@@ -160,6 +161,17 @@ class LqrWeights(StrictModel):
         default=False,
         description="Design on the zero-order-hold discretisation at sim.control_rate (discrete ARE).",
     )
+    design: Literal["nominal", "robust"] = Field(
+        default="nominal",
+        description="nominal: the LQR gain; robust: that gain re-optimised for the worst transient over the model "
+        "±robust_spread in each of m_p, m_a, l_p, l_a, estimator in the loop (control.robust_gain).",
+    )
+    robust_spread: float = Field(
+        default=0.035, gt=0.0, le=0.2, description="design robust only: the plant set's factor spread (±, 1 = 100 %)."
+    )
+    robust_gain_bound: float = Field(
+        default=10.0, ge=1.0, le=1000.0, description="design robust only: each gain within ×/÷ this of the LQR's."
+    )
 
 
 class PflGains(StrictModel):
@@ -181,6 +193,7 @@ class ControllerConfig(StrictModel):
     pfl: PflGains = PflGains()
     lqr_integral: LqrIntegralGains = LqrIntegralGains()
     mpc: MpcSettings = MpcSettings()
+    adaptive: AdaptiveSettings = AdaptiveSettings()
     sysid: ExcitationSettings = ExcitationSettings()
     model: PlantParams | None = Field(
         default=None, description="The controller's model of the plant; None = the plant itself."

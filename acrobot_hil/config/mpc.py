@@ -47,11 +47,12 @@ class MpcSettings(StrictModel):
         default=None,
         description="|τ_a| bound inside the optimisation (N·m); None = limits.torque, and never above it.",
     )
-    disturbance: Literal["auto", "observer", "none"] = Field(
+    disturbance: Literal["auto", "active", "observer", "none"] = Field(
         default="auto",
         description="Where the plan's disturbance estimate d̂ comes from. auto: the estimator stage's (estimator.kind: "
-        "kalman) when the MPC runs behind it, else the MPC's own momentum observer; observer: always its own; none: "
-        "d̂ = 0 (no disturbance estimate).",
+        "kalman) when the MPC runs behind it, else the MPC's own momentum observer; active: the same source, but only "
+        "the active joint's d̂_a (d̂_p = 0; the offset-free setting for the rig, docs/mpc.md); observer: always its "
+        "own; none: d̂ = 0 (no disturbance estimate).",
     )
     tracking: bool = Field(
         default=False,

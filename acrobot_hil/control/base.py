@@ -3,8 +3,20 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import NamedTuple
 
 from acrobot_hil.dynamics.state import JointState
+
+
+class VirtualInputs(NamedTuple):
+    """The CoM-pendulum quantities of one evaluation (eqs 15, 27–28), for logging (``/acrobot/com``)."""
+
+    theta_s: float
+    r_s: float
+    omega_s: float
+    r_dot: float
+    T_s: float
+    R_s: float
 
 
 class Controller(ABC):
@@ -22,3 +34,8 @@ class Controller(ABC):
 
     def reset(self) -> None:  # noqa: B027 - stateless controllers need no reset
         """Forget any internal state (integrators, filters) before a new run."""
+
+    def telemetry(self) -> VirtualInputs | None:
+        """The law's internal quantities of the last ``torque`` call, for the log; None for a law without any
+        (only the CoM-pendulum laws have virtual inputs). A wrapper answers for itself, not for what it wraps."""
+        return None

@@ -1,31 +1,40 @@
-"""The controller type ``make_controller`` returns: the scalar interface plus a vectorised twin."""
+"""The batch interface: a law evaluated on arrays of states, and the controller type ``make_controller`` returns.
+
+:class:`BatchLaw` is what the batch integrator (``sim.batch``) needs: ``torque_batch`` and ``reset``. A
+:class:`BatchController` is a scalar :class:`Controller` that is also a ``BatchLaw`` (every law of the
+registry); a batch-only harness (``robustness.study.GroupedController``) is a ``BatchLaw`` and nothing more, so
+it has no scalar ``torque`` to break.
+"""
 
 from __future__ import annotations
 
-import math
-from abc import abstractmethod
-from typing import Any
+from abc import ABC, abstractmethod
 
 import numpy as np
 
 from acrobot_hil.control.base import Controller
+from acrobot_hil.dynamics.angles import wrap_angle_array, wrap_angle_exact
 from acrobot_hil.dynamics.state import JointState
 
-_TWO_PI = 2.0 * math.pi
+# The laws import their wrap from here; it is the one of ``dynamics.angles`` (floats: exact, arrays: floor mod).
+wrap = wrap_angle_exact
+wrap_array = wrap_angle_array
 
 
-class BatchController(Controller):
-    """A :class:`Controller` that also evaluates its law on arrays of states (shape (N,) each)."""
+class BatchLaw(ABC):
+    """A law on arrays of states (shape (N,) each): what the batch integrator calls once per control period."""
 
     @abstractmethod
     def torque_batch(self, state: JointState, t: float) -> np.ndarray:
-        """τ_a (N·m) for every state in ``state`` (a JointState of equal-shape arrays); same law as ``torque``."""
+        """τ_a (N·m) for every state in ``state`` (a JointState of equal-shape arrays)."""
+
+    def reset(self) -> None:  # noqa: B027 - stateless laws need no reset
+        """Forget any internal state (integrators, filters) before a new run."""
 
 
-def wrap(angle: float) -> float:
-    """Angle in [−π, π]: a link that turned a full revolution is back where it was."""
-    return math.remainder(angle, _TWO_PI)
+class BatchController(Controller, BatchLaw):
+    """A :class:`Controller` that also evaluates its law on arrays of states; ``torque_batch`` is the same law
+    as ``torque``."""
 
 
-def wrap_array(angle: Any) -> np.ndarray:
-    return np.asarray(np.remainder(np.asarray(angle, dtype=float) + math.pi, _TWO_PI) - math.pi)
+__all__ = ["BatchController", "BatchLaw", "wrap", "wrap_array"]

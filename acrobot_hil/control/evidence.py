@@ -1,7 +1,7 @@
 """The default controller's measured robustness, rerunnable (the figures of docs/controllers.md).
 
     .venv/bin/python -m acrobot_hil.control.evidence corners [--config configs/paper.yaml]
-    .venv/bin/python -m acrobot_hil.control.evidence levels [--controller kapitza] [--starts 8]
+    .venv/bin/python -m acrobot_hil.control.evidence levels [--controller kapitza] [--starts 8] [--lqr-design robust]
     .venv/bin/python -m acrobot_hil.control.evidence seeds [--seeds 8]
 
 ``corners``: the configured controller (the default: kapitza on the Kalman estimate) from the config's start
@@ -69,7 +69,7 @@ def corners(cfg: AcrobotConfig) -> int:
     return 0 if failed == 0 else 1
 
 
-def levels(cfg: AcrobotConfig, controller: str, starts: int) -> int:
+def levels(cfg: AcrobotConfig, controller: str, starts: int, seed: int = 0) -> int:
     from acrobot_hil.robustness.study import Level, run_study
 
     lv = [Level("nominal", 1.0, "")]
@@ -77,7 +77,7 @@ def levels(cfg: AcrobotConfig, controller: str, starts: int) -> int:
         lv += [Level(name, f, "× nominal", model_scale={name: f}) for f in FINE]
     lv += [Level("velocity noise", s, "rad/s", case={"velocity_noise_std": s}) for s in (0.01, 0.05, 0.1, 0.2)]
     lv += [Level("Coulomb friction", c, "N·m", friction=(0.0, c)) for c in (0.1, 0.25, 0.5, 1.0)]
-    r = run_study(cfg, controller, levels=lv, starts=starts)
+    r = run_study(cfg, controller, levels=lv, starts=starts, seed=seed)
     for level, row in zip(r.levels, r.success, strict=True):
         print(f"{level.category:18s} {level.value:6g}  {float(np.mean(row)):.2f}")
     print("scores: " + ", ".join(f"{k} {v:.3f}" for k, v in r.category_scores().items()))
@@ -133,8 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=REPO / "configs" / "paper.yaml")
     ap.add_argument("--controller", default=None, help="levels only (default: the config's controller.kind)")
     ap.add_argument("--starts", type=int, default=8, help="levels only: seeded starts per level")
+    ap.add_argument("--start-seed", type=int, default=0, help="levels only: the starts' seed (0 = the study's)")
     ap.add_argument("--seeds", type=int, default=8, help="seeds only: how many hidden plants")
+    ap.add_argument("--lqr-design", choices=("nominal", "robust"), default=None, help="override controller.lqr.design")
     args = ap.parse_args(argv)
+    if args.starts < 1 or args.start_seed < 0 or args.seeds < 1:
+        print("error: --starts and --seeds must be ≥ 1 and --start-seed ≥ 0", file=sys.stderr)
+        return 2
     from acrobot_hil.config.loader import ConfigError
 
     try:
@@ -142,11 +147,14 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if args.lqr_design is not None:
+        lqr = cfg.controller.lqr.model_copy(update={"design": args.lqr_design})
+        cfg = cfg.model_copy(update={"controller": cfg.controller.model_copy(update={"lqr": lqr})})
     if args.what == "corners":
         return corners(cfg)
     if args.what == "seeds":
         return seeds(cfg, args.seeds)
-    return levels(cfg, args.controller or cfg.controller.kind, args.starts)
+    return levels(cfg, args.controller or cfg.controller.kind, args.starts, args.start_seed)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,12 @@
 """Chen et al.'s CoM single-inverted-pendulum balance law (paper eqs 6–28), two variants.
 
-``kapitza-literal`` (:class:`KapitzaLiteralController`) is the law exactly as printed, with only
-the verified typo fixes of ``paper-notes.md``. ``kapitza`` (:class:`KapitzaController`) adds the
-smallest change we found that actually returns the Acrobot to upright: a posture outer loop.
+The law balances the variable-length inverted pendulum of the centre of mass (angle θ_s, radius r_s), hence
+its names: ``com-pendulum-literal`` (:class:`KapitzaLiteralController`) is the law exactly as printed, with
+only the verified typo fixes of ``paper-notes.md``; ``com-pendulum`` (:class:`KapitzaController`) adds the
+smallest change we found that actually returns the Acrobot to upright: a posture outer loop. ``kapitza`` and
+``kapitza-literal`` are the old names, kept as aliases (``acrobot_hil.controller_names``): the paper's
+Kapitza-pendulum mechanism is absent from this law's closed loop (docs/findings.md), so the names no longer
+say it. The classes, the config section (``controller.kapitza``) and the functions keep the old word.
 
 Interpretation choices (config field in ``controller.kapitza``; literal reading first):
 
@@ -46,33 +50,27 @@ algebra simplified by the identities P ≡ 1, C_pxs − C_pyc ≡ 0 and closed f
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from acrobot_hil.config.models import AcrobotConfig
-from acrobot_hil.control.batch import BatchController, wrap, wrap_array
+from acrobot_hil.control.base import VirtualInputs
+from acrobot_hil.control.batch import BatchController
 from acrobot_hil.control.kapitza_law import KapitzaLaw, terms
 from acrobot_hil.control.linearise import without_coulomb
+from acrobot_hil.dynamics.angles import wrap_angle_array, wrap_angle_exact
 from acrobot_hil.dynamics.state import JointState
 
 _sin, _cos, _sqrt, _atan2 = math.sin, math.cos, math.sqrt, math.atan2
-_wrap = wrap
+_wrap = wrap_angle_exact
 
 
-class VirtualInputs(NamedTuple):
-    """The CoM SIP quantities of one evaluation, for logging (``/acrobot/com``)."""
-
-    theta_s: float
-    r_s: float
-    omega_s: float
-    r_dot: float
-    T_s: float
-    R_s: float
-
-
-class _Fast(NamedTuple):
-    """Constants of the scalar path, precomputed once per law."""
+@dataclass(frozen=True, slots=True, kw_only=True)
+class _Fast:
+    """Constants of the scalar path, precomputed once per law; built by keyword only, so no field can be
+    misassigned. Slots: attribute reads on the hot path cost no more than the tuple fields did."""
 
     kp: float  # CoM lever of θ_p: (m_p lc_p + m_a l_p)/m_s
     ka: float  # CoM lever of θ_a: m_a lc_a/m_s
@@ -110,6 +108,10 @@ class _Fast(NamedTuple):
     plim: float
     posture: bool
 
+    def _replace(self, **changes: Any) -> _Fast:
+        """A copy with ``changes`` (keywords only, as built); the tuple's spelling, which ``control.posture`` uses."""
+        return replace(self, **changes)
+
 
 def _fast_constants(law: KapitzaLaw) -> _Fast:
     m = law.model
@@ -117,41 +119,41 @@ def _fast_constants(law: KapitzaLaw) -> _Fast:
     kp = (m.m_p * m.lc_p + m.m_a * m.l_p) / ms
     ka = m.m_a * m.lc_a / ms
     return _Fast(
-        kp,
-        ka,
-        kp * ka,
-        m.a_pp,
-        m.a_pa,
-        m.a_aa,
-        m.a_c,
-        m.grav_p,
-        m.grav_a,
-        m.viscous_p,
-        m.viscous_a,
-        m.coulomb_p,
-        m.coulomb_a,
-        m.coulomb_eps,
-        m.has_friction,
-        ms,
-        ms * m.g,
-        law.k_p_theta,
-        law.k_d_theta,
-        law.k_p_r,
-        law.k_d_r,
-        law.theta_des,
-        law.r_des,
-        law.point_mass_inertia,
-        law.gravity_torque,
-        law.coriolis_factor,
-        law.centripetal_sign,
-        law.full_virtual_force,
-        law.posture_k_a,
-        law.posture_d_a,
-        law.posture_k_p,
-        law.posture_d_p,
-        law.posture_k_i,
-        law.posture_limit,
-        bool(law.posture_k_a or law.posture_d_a or law.posture_k_p or law.posture_d_p or law.posture_k_i),
+        kp=kp,
+        ka=ka,
+        kpka=kp * ka,
+        a_pp=m.a_pp,
+        a_pa=m.a_pa,
+        a_aa=m.a_aa,
+        a_c=m.a_c,
+        grav_p=m.grav_p,
+        grav_a=m.grav_a,
+        vis_p=m.viscous_p,
+        vis_a=m.viscous_a,
+        cou_p=m.coulomb_p,
+        cou_a=m.coulomb_a,
+        cou_eps=m.coulomb_eps,
+        friction=m.has_friction,
+        ms=ms,
+        msg=ms * m.g,
+        kpt=law.k_p_theta,
+        kdt=law.k_d_theta,
+        kpr=law.k_p_r,
+        kdr=law.k_d_r,
+        th_des=law.theta_des,
+        r_des=law.r_des,
+        point_mass=law.point_mass_inertia,
+        grav_torque=law.gravity_torque,
+        cor=law.coriolis_factor,
+        cen=law.centripetal_sign,
+        full=law.full_virtual_force,
+        pka=law.posture_k_a,
+        pda=law.posture_d_a,
+        pkp=law.posture_k_p,
+        pdp=law.posture_d_p,
+        pki=law.posture_k_i,
+        plim=law.posture_limit,
+        posture=bool(law.posture_k_a or law.posture_d_a or law.posture_k_p or law.posture_d_p or law.posture_k_i),
     )
 
 
@@ -265,13 +267,17 @@ class _KapitzaBase(BatchController):
         tm = terms(self.law, state[0], state[1], state[2], state[3], z)
         if self._ki:
             c = self._c
-            ta = wrap_array(state[1])
-            d = c.pka * ta + c.pda * np.asarray(state[3]) + c.pkp * wrap_array(tp) + c.pdp * np.asarray(state[2])
+            ta = wrap_angle_array(state[1])
+            d = c.pka * ta + c.pda * np.asarray(state[3]) + c.pkp * wrap_angle_array(tp) + c.pdp * np.asarray(state[2])
             d = d + c.pki * z
             dt = self._dt(t)
             z = np.where(np.abs(d) < c.plim, np.clip(z + ta * dt, -self._ilim, self._ilim), z)
             self.integral = z
         return np.asarray(tm.tau_a, dtype=float)
+
+    def telemetry(self) -> VirtualInputs | None:
+        """The virtual inputs of the last ``torque`` call (None before the first, and after ``reset``)."""
+        return self.last_virtual
 
     def virtual_inputs(self, state: JointState | None = None) -> VirtualInputs | None:
         """θ_s, r_s, θ̇_s, ṙ_s, T_s, R_s at ``state``; without one, those of the last ``torque`` call."""
@@ -289,12 +295,12 @@ class _KapitzaBase(BatchController):
 class KapitzaLiteralController(_KapitzaBase):
     """Eqs 6–28 as printed (typo fixes only); every open choice at its literal reading; no posture loop."""
 
-    name = "kapitza-literal"
+    name = "com-pendulum-literal"
     literal = True
 
 
 class KapitzaController(_KapitzaBase):
     """Eqs 6–28 with the configured interpretation options and the posture outer loop on θ_sdes."""
 
-    name = "kapitza"
+    name = "com-pendulum"
     literal = False

@@ -48,7 +48,10 @@ _STABLE_MARGIN = 1e-9  # max Re(λ) must be below −this: a closed loop on the 
 _FD_STEP = 1e-6  # central difference on the controller's torque: truncation ~1e-12, round-off ~1e-10
 _THETA_A = np.array([[0.0, 1.0, 0.0, 0.0]])  # output θ_a
 # Kinds with dynamics of their own that no fixed gain describes (checked before the controller is built).
-NOT_LINEAR: dict[str, str] = {"mpc": "mpc re-plans a constrained nonlinear problem; it has no fixed linear gain"}
+NOT_LINEAR: dict[str, str] = {
+    "mpc": "mpc re-plans a constrained nonlinear problem; it has no fixed linear gain",
+    "adaptive-lqr": "adaptive-lqr re-identifies the plant and re-solves its gain online; it has no fixed linear gain",
+}
 
 
 @dataclass(frozen=True)

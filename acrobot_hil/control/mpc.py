@@ -77,6 +77,9 @@ class _Track:
 def _wrap_exact(angle: object) -> NDArray[np.float64]:
     """``wrap_array``, but angles already in [−π, π] pass unchanged, as ``wrap`` (math.remainder) leaves them.
 
+    Not ``dynamics.angles.wrap_angle``: that is the floor modulo, which rounds an in-range angle. "Exact" is the
+    point: the batch path must see the very angles the scalar path (``wrap_angle_exact``) sees.
+
     wrap_array's (θ + π) mod 2π − π moves θ by up to an ulp of π; the optimiser carries that to ~1e-12
     of the torque within a few re-plans, and a batch case would no longer be the scalar run bit for bit."""
     a = np.asarray(angle, dtype=float)
@@ -112,8 +115,8 @@ class MpcController(BatchController):
         self.reset()
 
     def bind_estimator(self, estimator: DisturbanceSource) -> None:
-        """Called by the estimator stage this MPC runs behind: with ``disturbance: auto`` plan with its d̂."""
-        if self.settings.disturbance == "auto":
+        """Called by the estimator stage this MPC runs behind: with ``disturbance: auto``/``active`` plan with its d̂."""
+        if self.settings.disturbance in ("auto", "active"):
             self._estimator = estimator
 
     @property
@@ -207,11 +210,20 @@ class MpcController(BatchController):
     def _disturbance(self, s: JointState, t: float, xp: ModuleType) -> tuple[Any, Any]:
         source = self.disturbance_source
         if source == "observer":
-            return self.observer.update(s, t, xp=xp)
+            return self._joints(*self.observer.update(s, t, xp=xp))
         e = self._estimator.estimate if self._estimator is not None else None
         if source == "none" or e is None:
             return 0.0, 0.0
-        return e.d_p, 0.0 * e.d_a if self._stage_cancels_d_a else e.d_a
+        return self._joints(e.d_p, 0.0 * e.d_a if self._stage_cancels_d_a else e.d_a)
+
+    def _joints(self, d_p: Any, d_a: Any) -> tuple[Any, Any]:
+        """``disturbance: active`` keeps only d̂_a. Why (measured, docs/mpc.md): a d̂_p cannot be held at θ_a = 0
+        except by leaning, and the filter's d̂_p trades off against a lean along the near-uncontrollable direction;
+        after the Fig. 4 push it stays stale (−0.5 N·m with walk 0.1, where the truth is ~0) and holds the plant
+        0.26 rad off in θ_a. d̂_a only moves the target torque u_eq = −d̂_a, which the upright holds at θ = 0."""
+        if self.settings.disturbance == "active":
+            return 0.0 * d_p, d_a
+        return d_p, d_a
 
     def _applied(self, u: Any) -> None:
         if self.disturbance_source == "observer":

@@ -11,7 +11,7 @@ from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.control.lqr_integral import LqrIntegralController
 from acrobot_hil.control.pfl import PflController
 from acrobot_hil.control.zero import ZeroController
-from acrobot_hil.controller_names import CONTROLLER_NAMES
+from acrobot_hil.controller_names import CANONICAL_NAMES, CONTROLLER_NAMES, canonical_name
 
 
 def _mpc(cfg: AcrobotConfig) -> BatchController:
@@ -29,25 +29,36 @@ def _sysid(cfg: AcrobotConfig) -> BatchController:
     return MultisineExcitation(cfg)
 
 
+def _adaptive(cfg: AcrobotConfig) -> BatchController:
+    # The online re-identifying LQR (docs/adaptive.md), loaded like the MPC only when it is built.
+    from acrobot_hil.control.adaptive import AdaptiveLqrController
+
+    return AdaptiveLqrController(cfg)
+
+
 CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
-    "kapitza": KapitzaController,
-    "kapitza-literal": KapitzaLiteralController,
+    "com-pendulum": KapitzaController,
+    "com-pendulum-literal": KapitzaLiteralController,
     "lqr": LqrController,
     "pfl": PflController,
     "none": ZeroController,
     "lqr-integral": LqrIntegralController,
     "mpc": _mpc,
     "sysid": _sysid,
+    "adaptive-lqr": _adaptive,
 }
-CONTROLLER_KINDS: tuple[str, ...] = tuple(CONTROLLERS)
+CONTROLLER_KINDS: tuple[str, ...] = CONTROLLER_NAMES
+"""Every name ``make_controller`` accepts: the canonical names of ``CONTROLLERS`` and their aliases."""
 # The names are kept once, in acrobot_hil.controller_names (the config's Literal, the CLI's help):
 # a controller registered here but not there, or listed there but not built here, fails at import.
-if CONTROLLER_KINDS != CONTROLLER_NAMES:
-    raise ImportError(f"registry builds {CONTROLLER_KINDS}, acrobot_hil.controller_names lists {CONTROLLER_NAMES}")
+if tuple(CONTROLLERS) != CANONICAL_NAMES:
+    raise ImportError(f"registry builds {tuple(CONTROLLERS)}, acrobot_hil.controller_names lists {CANONICAL_NAMES}")
 
 
 def make_controller(kind: str, cfg: AcrobotConfig, *, period: float | None = None) -> BatchController:
     """Build controller ``kind`` for ``cfg`` (its ``controller_model`` and gains), behind ``cfg.estimator``.
+
+    ``kind``: a name of ``acrobot_hil.controller_names`` or an alias, which builds the same law.
 
     The estimator stage is composed here, once, so that every driver (offline sim, sweeps, the bus loop) runs
     the law on the same estimate; ``estimator.kind: none`` (the default) returns the law itself. ``period``: the
@@ -56,7 +67,11 @@ def make_controller(kind: str, cfg: AcrobotConfig, *, period: float | None = Non
     from acrobot_hil.estimation.stage import with_estimator
 
     try:
-        factory = CONTROLLERS[kind]
+        factory = CONTROLLERS[canonical_name(kind)]
     except KeyError:
-        raise ValueError(f"unknown controller {kind!r}; valid kinds: {', '.join(CONTROLLERS)}") from None
-    return with_estimator(factory(cfg), cfg, period)
+        raise ValueError(f"unknown controller {kind!r}; valid kinds: {', '.join(CONTROLLER_KINDS)}") from None
+    law = factory(cfg)
+    if kind != canonical_name(kind):
+        # The same law; it answers to the name it was asked for, so a run's tables and logs say what its config says.
+        law.name = kind
+    return with_estimator(law, cfg, period)

@@ -31,16 +31,13 @@ from scipy.linalg import expm, solve_discrete_are
 from acrobot_hil.config.estimator import EstimatorSettings
 from acrobot_hil.config.models import PlantParams
 from acrobot_hil.dynamics import AcrobotModel, accelerations, mass_matrix
+from acrobot_hil.dynamics.angles import wrap_angle
 
 Num = Any
 Matrix = NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
+_PI = math.pi
 _FD = 1e-6
-
-
-def _wrap(a: Num) -> Num:
-    # Innovation of an angle: the shortest way round (works for floats and arrays alike).
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 def derivative(m: AcrobotModel, x: tuple[Num, ...], tau: Num) -> tuple[Num, ...]:
@@ -136,7 +133,17 @@ class Estimate:
 
 
 class KalmanEstimator:
-    """Constant-gain Kalman filter with a nonlinear prediction; ``step`` once per control period."""
+    """Constant-gain Kalman filter with a nonlinear prediction, in two halves a bus cycle runs apart.
+
+    ``correct`` (the measurement update: a dozen multiply-adds) is what the torque needs now and runs between
+    the last TPDO and the RPDO; ``predict`` (one RK4 step over the period with the torque just commanded) runs
+    after the RPDO is out, ready for the next cycle's correction. ``step`` is the two in the order one
+    period needs them (predict with the torque held since the last step, then correct), for drivers with no
+    RPDO to wait for: the offline simulator and the batch sweeps (arrays of states).
+
+    A float state takes a scalar path (``_predict_scalar``, ``_correct_scalar``): the same arithmetic as the
+    generic ``rk4``/``derivative`` in the same order, with the model's constants read once, so its results are
+    those of the generic path (``tests/estimation/test_kalman_fast.py`` holds both to a reference filter)."""
 
     name = "kalman"
 
@@ -145,16 +152,26 @@ class KalmanEstimator:
     ) -> None:
         """``counts_per_rev``: the angle sensors' resolution, one for both joints or (θ_p's, θ_a's); None = exact."""
         self.settings = s
-        self.model = AcrobotModel.from_params(model)
+        self.model = m = AcrobotModel.from_params(model)
         self.dt = dt
         counts = counts_per_rev if isinstance(counts_per_rev, tuple) else (counts_per_rev, counts_per_rev)
         quantum = (_TWO_PI / counts[0] if counts[0] else 0.0, _TWO_PI / counts[1] if counts[1] else 0.0)
         self.gain = steady_gain(self.model, s, dt, quantum)
         self._L = tuple(tuple(float(v) for v in row) for row in self.gain)
-        self._x: tuple[Num, ...] | None = None
+        # The scalar path's constants, flat: attribute look-ups on the model cost more than the arithmetic.
+        self._gain_flat = tuple(v for row in self._L for v in row)
+        lim = s.disturbance_limit
+        self._limit = float(lim) if lim is not None else math.inf
+        self._consts = (
+            m.a_pp, m.a_pa, m.a_aa, m.a_c, m.grav_p, m.grav_a,
+            m.viscous_p, m.viscous_a, m.coulomb_p, m.coulomb_a, m.coulomb_eps, m.has_friction,
+        )  # fmt: skip
+        self._x: tuple[Num, ...] | None = None  # the posterior: what ``estimate`` reports
+        self._prior: tuple[Num, ...] | None = None  # ``predict``'s result, waiting for ``correct``
 
     def reset(self) -> None:
         self._x = None
+        self._prior = None
 
     @property
     def estimate(self) -> Estimate | None:
@@ -162,21 +179,112 @@ class KalmanEstimator:
 
     def step(self, theta_p: Num, theta_a: Num, tau_prev: Num) -> Estimate:
         """Predict over one period with the torque held since the last step, then correct with the angles."""
-        if self._x is None or np.shape(self._x[0]) != np.shape(theta_p):
+        self.predict(tau_prev)
+        return self.correct(theta_p, theta_a)
+
+    def predict(self, tau: Num) -> None:
+        """The prior for the next ``correct``: one period of the model from the posterior under ``tau``.
+
+        No-op before the first ``correct`` (the filter starts at the first measurement)."""
+        x = self._x
+        if x is None:
+            self._prior = None
+        elif type(x[0]) is float and type(tau) is float:
+            self._prior = self._predict_scalar(x, tau)
+        else:
+            self._prior = rk4(self.model, x, tau, self.dt)
+
+    def correct(self, theta_p: Num, theta_a: Num) -> Estimate:
+        """The posterior from the prior and the measured angles (the measurement update)."""
+        xp = self._prior
+        self._prior = None
+        if xp is not None and type(xp[0]) is float and type(theta_p) is float and type(theta_a) is float:
+            x = self._correct_scalar(xp, theta_p, theta_a)
+        elif xp is None or np.shape(xp[0]) != np.shape(theta_p):
             # First call, or a batch of another shape (a new sweep): start at the measured angles, at rest.
             z = 0.0 * theta_p
             self._x = (theta_p, theta_a, z, z, z, z)
             return Estimate(*self._x)
-        xp = rk4(self.model, self._x, tau_prev, self.dt)
-        ep = _wrap(theta_p - xp[0])
-        ea = _wrap(theta_a - xp[1])
-        L = self._L
-        x = tuple(xp[i] + L[i][0] * ep + L[i][1] * ea for i in range(6))
-        if self.settings.disturbance_limit is not None:
-            lim = self.settings.disturbance_limit
-            x = (*x[:4], _clip(x[4], lim), _clip(x[5], lim))
+        else:
+            ep = wrap_angle(theta_p - xp[0])
+            ea = wrap_angle(theta_a - xp[1])
+            L = self._L
+            x = tuple(xp[i] + L[i][0] * ep + L[i][1] * ea for i in range(6))
+            if self.settings.disturbance_limit is not None:
+                lim = self.settings.disturbance_limit
+                x = (*x[:4], _clip(x[4], lim), _clip(x[5], lim))
         self._x = x
         return Estimate(*x)
+
+    def _correct_scalar(self, xp: tuple[float, ...], theta_p: float, theta_a: float) -> tuple[float, ...]:
+        # wrap_angle written out (the same floor modulo): a call per angle is a fifth of this function.
+        ep = (theta_p - xp[0] + _PI) % _TWO_PI - _PI
+        ea = (theta_a - xp[1] + _PI) % _TWO_PI - _PI
+        l00, l01, l10, l11, l20, l21, l30, l31, l40, l41, l50, l51 = self._gain_flat
+        lim = self._limit
+        d_p = xp[4] + l40 * ep + l41 * ea
+        d_a = xp[5] + l50 * ep + l51 * ea
+        if lim != math.inf:
+            d_p = min(lim, max(-lim, d_p))
+            d_a = min(lim, max(-lim, d_a))
+        return (
+            xp[0] + l00 * ep + l01 * ea,
+            xp[1] + l10 * ep + l11 * ea,
+            xp[2] + l20 * ep + l21 * ea,
+            xp[3] + l30 * ep + l31 * ea,
+            d_p,
+            d_a,
+        )
+
+    def _predict_scalar(self, x: tuple[float, ...], tau: float) -> tuple[float, ...]:
+        # ``rk4`` of ``derivative`` for one float state, unrolled. The disturbances are constant over the step
+        # (their rate is 0), so only the joint state moves; every expression keeps the generic path's order
+        # of operations, which makes the two agree to the last bit where no Coulomb term is in the model.
+        a_pp, a_pa, a_aa, a_c, g_p, g_a, v_p, v_a, c_p, c_a, eps, fric = self._consts
+        coul = fric and (c_p != 0.0 or c_a != 0.0)
+        sin, cos, tanh = math.sin, math.cos, math.tanh
+        dt = self.dt
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        tp, ta, wp, wa, dp, da = x
+        u = tau + da
+
+        def rate(tp: float, ta: float, wp: float, wa: float) -> tuple[float, float]:
+            ca = cos(ta)
+            m_pp = a_pp + 2.0 * a_c * ca
+            m_pa = a_pa + a_c * ca
+            m_aa = a_aa + 0.0 * ca
+            h = a_c * sin(ta)
+            s_pa = sin(tp + ta)
+            b_p = -h * (2.0 * wp * wa + wa * wa) - g_p * sin(tp) - g_a * s_pa
+            b_a = h * wp * wp - g_a * s_pa
+            r_p = -b_p
+            r_a = u - b_a
+            if fric:
+                if coul:
+                    r_p = r_p - (v_p * wp + c_p * tanh(wp / eps))
+                    r_a = r_a - (v_a * wa + c_a * tanh(wa / eps))
+                else:
+                    r_p = r_p - v_p * wp
+                    r_a = r_a - v_a * wa
+            det = m_pp * m_aa - m_pa * m_pa
+            return (m_aa * r_p - m_pa * r_a) / det + m_aa * dp / det, (m_pp * r_a - m_pa * r_p) / det - m_pa * dp / det
+
+        a1p, a1a = rate(tp, ta, wp, wa)
+        a2p, a2a = rate(tp + half * wp, ta + half * wa, wp + half * a1p, wa + half * a1a)
+        w2p, w2a = wp + half * a1p, wa + half * a1a
+        a3p, a3a = rate(tp + half * w2p, ta + half * w2a, wp + half * a2p, wa + half * a2a)
+        w3p, w3a = wp + half * a2p, wa + half * a2a
+        a4p, a4a = rate(tp + dt * w3p, ta + dt * w3a, wp + dt * a3p, wa + dt * a3a)
+        w4p, w4a = wp + dt * a3p, wa + dt * a3a
+        return (
+            tp + sixth * (wp + 2.0 * w2p + 2.0 * w3p + w4p),
+            ta + sixth * (wa + 2.0 * w2a + 2.0 * w3a + w4a),
+            wp + sixth * (a1p + 2.0 * a2p + 2.0 * a3p + a4p),
+            wa + sixth * (a1a + 2.0 * a2a + 2.0 * a3a + a4a),
+            dp,
+            da,
+        )
 
 
 def _clip(v: Num, lim: float) -> Num:

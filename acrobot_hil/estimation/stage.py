@@ -38,6 +38,7 @@ class EstimatedController(BatchController):
         if callable(bind):
             bind(self.estimator)
         self._u: Any = 0.0
+        self._predicted = False  # ``after_command`` has run the filter's prediction for the next ``torque``
         self.last_estimate: Estimate | None = None
 
     def close(self) -> None:
@@ -56,7 +57,18 @@ class EstimatedController(BatchController):
         self.inner.reset()
         self.estimator.reset()
         self._u = 0.0
+        self._predicted = False
         self.last_estimate = None
+
+    def after_command(self) -> None:
+        """The filter's prediction for the next period, under the torque just commanded: the bus loop calls
+        this once the RPDO is out, so the RK4 step is not between the last TPDO and the RPDO. The next
+        ``torque`` then runs the measurement update only. Drivers that never call it lose nothing:
+        ``torque`` predicts first itself. Idempotent until the next ``torque``, so a cycle whose law did not
+        run (a dropped sample, a trip) still predicts once per call of the law, as ``step`` does."""
+        if not self._predicted:
+            self.estimator.predict(self._u)
+            self._predicted = True
 
     def _law(self, e: Estimate, t: float, batch: bool) -> Any:
         x = JointState(e.theta_p, e.theta_a, e.omega_p, e.omega_a)
@@ -66,7 +78,11 @@ class EstimatedController(BatchController):
         return u
 
     def torque(self, state: JointState, t: float) -> float:
-        e = self.estimator.step(float(state.theta_p), float(state.theta_a), self._u)
+        est = self.estimator
+        if not self._predicted:
+            est.predict(self._u)
+        self._predicted = False
+        e = est.correct(float(state.theta_p), float(state.theta_a))
         self.last_estimate = e
         u = float(self._law(e, t, batch=False))
         self._u = min(self.limit, max(-self.limit, u)) if u == u else 0.0
@@ -75,6 +91,7 @@ class EstimatedController(BatchController):
     def torque_batch(self, state: JointState, t: float) -> np.ndarray:
         tp = np.asarray(state.theta_p, dtype=float)
         u_prev = self._u if isinstance(self._u, np.ndarray) and self._u.shape == tp.shape else np.zeros_like(tp)
+        self._predicted = False
         e = self.estimator.step(tp, np.asarray(state.theta_a, dtype=float), u_prev)
         self.last_estimate = e
         u = np.asarray(self._law(e, t, batch=True), dtype=float)

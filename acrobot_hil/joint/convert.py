@@ -17,7 +17,10 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True, slots=True)
 class JointScale:
-    """One joint: θ = sign·counts·2π/cpr − offset; ω = sign·(counts/s)·2π/cpr."""
+    """One joint: θ = sign·counts·2π/cpr − offset; ω = sign·(counts/s)·2π/cpr.
+
+    The host's calibrated view of one joint (sign, zero offset), which no device applies: not
+    ``cia.scaling.DeviceUnits`` (the devices' own raw units, uncalibrated) nor its torque unit ``TorqueScale``."""
 
     counts_per_rev: int
     sign: int = 1

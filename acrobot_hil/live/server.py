@@ -79,7 +79,7 @@ def parse_address(text: str) -> LiveAddress:
 
 @dataclass(frozen=True, slots=True)
 class LiveStats:
-    queued: int  # records the writer process offered to the view (every record it took out of the ring)
+    queued: int  # records the writer process offered to the view (each one from the ring, and its /recorder/stats)
     published: int  # records handed to the SDK (at least one client subscribed to the topic)
     unsubscribed: int  # records not handed over because no client was subscribed to their topic
     dropped: int  # records the loop's sink refused (the recorder's ring was full): lost to the log and the view

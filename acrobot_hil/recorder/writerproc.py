@@ -33,6 +33,7 @@ from acrobot_hil.recorder.mcapfile import add_recorder_metadata, encode, start_m
 # records per pass, 50 wake-ups a second instead of 200, each one a chance to land on the loop's CPU.
 POLL_S = 0.02
 _DRAIN = 512  # records taken out of the ring per pass
+_STATS_INDEX = topics.ALL_TOPICS.index(topics.RECORDER_STATS)  # its ring channel index, as the view keys it
 
 
 class _Stop:
@@ -244,7 +245,11 @@ class _Writer:
         errors = self.errors + local_errors
         msg = {"queued": queued, "written": self.written, "dropped": dropped, "encode_errors": errors}
         lt = self.last_log_time
-        self.mcap.add_message(self.stats_cid, lt, encode(msg), lt)
+        data = encode(msg)
+        self.mcap.add_message(self.stats_cid, lt, data, lt)
+        if self.live is not None:
+            # The view's channel list advertises /recorder/stats (declared in every log): serve it too.
+            self.live.log_index(_STATS_INDEX, lt, data)
 
     def _flush_to_disk(self) -> None:
         self.mcap.flush()  # type: ignore[no-untyped-call]

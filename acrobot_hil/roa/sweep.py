@@ -6,7 +6,7 @@ import functools
 import math
 from collections.abc import Callable
 from concurrent.futures import Executor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,7 +84,3 @@ def run_roa(
     t0 = time.perf_counter()
     res = simulate_batch(cfg.plant, factory, init, settings, cases, executor=executor, progress=progress)
     return RoaResult(controller, grid, settings, torque_limit, res, time.perf_counter() - t0)
-
-
-def with_chunk_size(settings: BatchSettings, chunk_size: int) -> BatchSettings:
-    return replace(settings, chunk_size=chunk_size)

@@ -24,8 +24,9 @@ from numpy.typing import NDArray
 
 from acrobot_hil.config.models import AcrobotConfig, ControllerConfig
 from acrobot_hil.control import make_controller
+from acrobot_hil.control.batch import BatchLaw
 from acrobot_hil.dynamics import JointState
-from acrobot_hil.sim.batch import BatchController, BatchResult, BatchSettings, CaseParams, Outcome, simulate_batch
+from acrobot_hil.sim.batch import BatchResult, BatchSettings, CaseParams, Outcome, simulate_batch
 
 MISMATCH = (0.75, 0.875, 1.125, 1.25)  # the nominal 1.0 level is shared with every category
 # What a careful identification leaves (issue 12 section 4: no fixed law survives ±12.5 %, the target is ±3 %).
@@ -91,16 +92,17 @@ def seeded_starts(n: int, seed: int, theta_p_max: float, theta_a_max: float) -> 
     return JointState(rng.uniform(-theta_p_max, theta_p_max, n), rng.uniform(-theta_a_max, theta_a_max, n), z, z)
 
 
-class GroupedController(BatchController):
+class GroupedController(BatchLaw):
     """Splits a batch into groups, each with its own controller and, optionally, a slower sample rate.
 
     A slower group is re-evaluated only every ``1/rate`` s and held in between: a zero-order
-    hold at that rate on the integrator's (faster) control grid.
+    hold at that rate on the integrator's (faster) control grid. A batch law only, not a scalar
+    ``Controller``: one state has no group.
     """
 
     name = "grouped"
 
-    def __init__(self, groups: Sequence[tuple[NDArray[np.int64], BatchController, float | None]], n: int) -> None:
+    def __init__(self, groups: Sequence[tuple[NDArray[np.int64], BatchLaw, float | None]], n: int) -> None:
         self.groups = list(groups)
         self.n = n
         self._held = np.zeros(n)
@@ -111,9 +113,6 @@ class GroupedController(BatchController):
             c.reset()
         self._held = np.zeros(self.n)
         self._due = [0.0] * len(self.groups)
-
-    def torque(self, state: JointState, t: float) -> float:
-        raise NotImplementedError("GroupedController is a batch-only test harness")
 
     def torque_batch(self, state: JointState, t: float) -> NDArray[np.float64]:
         for k, (idx, ctrl, rate) in enumerate(self.groups):
@@ -198,7 +197,7 @@ def run_study(
         groups.setdefault(key, []).extend(range(k * starts, (k + 1) * starts))
     cases = CaseParams.concat(parts)
 
-    def factory() -> BatchController:
+    def factory() -> BatchLaw:
         built = []
         for (scale, rate), idx in groups.items():
             model = cfg.controller_model.scaled(**dict(scale)) if scale else None
@@ -209,7 +208,10 @@ def run_study(
                     update={"controller": ControllerConfig(**{**cfg.controller.__dict__, "model": model})}
                 )
             )
-            built.append((np.array(idx, dtype=np.int64), make_controller(controller, ccfg), rate))
+            # A slower group's law is sampled at its own rate, so a stage with internal dynamics (the Kalman
+            # filter's prediction, an observer) must be built for that period, not the batch's 1 kHz.
+            period = None if rate is None else 1.0 / rate
+            built.append((np.array(idx, dtype=np.int64), make_controller(controller, ccfg, period=period), rate))
         return GroupedController(built, n)
 
     res = simulate_batch(cfg.plant, factory, init, settings, cases, progress=progress)

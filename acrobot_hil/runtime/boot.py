@@ -25,7 +25,6 @@ import can
 
 from acrobot_hil.bus import Transport, TransportError
 from acrobot_hil.cia import (
-    COB_ID_INVALID,
     CONTROLWORD,
     Command,
     Mode,
@@ -38,32 +37,22 @@ from acrobot_hil.cia import (
     State,
     decode_heartbeat,
     decode_statusword,
-    heartbeat_consumer_entry,
     heartbeat_message,
-    mapping_value,
     nmt_message,
 )
 from acrobot_hil.config.models import AcrobotConfig
-from acrobot_hil.runtime.layout import BusLayout, PdoDef
+from acrobot_hil.runtime.boot_config import SdoWrite, configuration
+from acrobot_hil.runtime.layout import BusLayout
 
 BOOT_EXIT_CODE = 3
+
+__all__ = ["BOOT_EXIT_CODE", "BootError", "BootReport", "Booter", "HeartbeatProducer", "SdoWrite", "configuration"]
 
 
 class BootError(Exception):
     """A boot step failed; one-line ``str()``. ``exit_code`` is what the CLI exits with."""
 
     exit_code = BOOT_EXIT_CODE
-
-
-@dataclass(frozen=True, slots=True)
-class SdoWrite:
-    node_id: int
-    index: int
-    subindex: int
-    kind: str  # u8, i8, u16, i16, u32, i32
-    value: int
-    what: str
-    verify: bool = True  # read back after the configuration pass
 
 
 @dataclass
@@ -109,54 +98,6 @@ class HeartbeatProducer:
             self._thread = None
 
 
-def _pdo_writes(p: PdoDef, rx: bool, trans_type: int, event_timer_ms: int | None) -> list[SdoWrite]:
-    comm = (Obj.RPDO_COMM if rx else Obj.TPDO_COMM) + p.number - 1
-    mapping = (Obj.RPDO_MAP if rx else Obj.TPDO_MAP) + p.number - 1
-    n, name = p.node_id, p.name
-    out = [
-        # CiA 301: a PDO is disabled (COB-ID bit 31) while its mapping changes.
-        SdoWrite(n, comm, 1, "u32", p.cob_id | COB_ID_INVALID, f"{name} disable", verify=False),
-        SdoWrite(n, comm, 2, "u8", trans_type, f"{name} transmission type"),
-        SdoWrite(n, mapping, 0, "u8", 0, f"{name} mapping count 0", verify=False),
-    ]
-    for i, entry in enumerate(p.map.entries, start=1):
-        out.append(SdoWrite(n, mapping, i, "u32", mapping_value(entry), f"{name} mapping entry {i}"))
-    out.append(SdoWrite(n, mapping, 0, "u8", len(p.map.entries), f"{name} mapping count"))
-    if event_timer_ms is not None:
-        out.append(SdoWrite(n, comm, 5, "u16", event_timer_ms, f"{name} timeout (event timer)"))
-    out.append(SdoWrite(n, comm, 1, "u32", p.cob_id, f"{name} enable"))
-    return out
-
-
-def configuration(layout: BusLayout) -> list[SdoWrite]:
-    """Every SDO write of the configuration pass, in order."""
-    bus = layout.bus
-    d, e, c = bus.drive_node_id, bus.encoder_node_id, bus.controller_node_id
-    rpdo_timeout_ms = max(1, round(bus.rpdo_timeout_cycles * bus.cycle_period * 1000.0))
-    writes = [SdoWrite(d, Obj.MODES_OF_OPERATION, 0, "i8", int(Mode.CYCLIC_SYNC_TORQUE), "mode CST")]
-    writes += _pdo_writes(layout.drive_rpdo1, rx=True, trans_type=1, event_timer_ms=rpdo_timeout_ms)
-    for p in layout.tpdos:
-        writes += _pdo_writes(p, rx=False, trans_type=1, event_timer_ms=None)
-    for node in (d, e):
-        writes.append(SdoWrite(node, Obj.COMM_CYCLE_PERIOD, 0, "u32", bus.cycle_period_us, "cycle period 0x1006"))
-        writes.append(
-            SdoWrite(node, Obj.HEARTBEAT_PRODUCER, 0, "u16", bus.heartbeat_producer_ms, "heartbeat producer time")
-        )
-    writes.append(
-        SdoWrite(
-            d,
-            Obj.HEARTBEAT_CONSUMER,
-            1,
-            "u32",
-            heartbeat_consumer_entry(c, bus.heartbeat_consumer_ms),
-            "heartbeat consumer of the controller",
-        )
-    )
-    writes.append(SdoWrite(d, Obj.MAX_TORQUE, 0, "u16", bus.max_torque_permille, "max torque 0x6072"))
-    writes.append(SdoWrite(d, Obj.TARGET_TORQUE, 0, "i16", 0, "target torque 0", verify=False))
-    return writes
-
-
 def _abort_text(err: SdoError) -> str:
     return f"SDO abort 0x{err.code:08X}"
 
@@ -174,7 +115,7 @@ class Booter:
         log: Callable[[str], None] | None = None,
     ) -> None:
         self.cfg, self.layout, self.transport, self.channel = cfg, layout, transport, channel
-        self.rt = cfg.runtime
+        self.timeouts = cfg.runtime  # sdo_timeout, boot_timeout, state_timeout
         self.report = BootReport()
         self._on_frame = on_frame
         self._log = log or (lambda _line: None)
@@ -192,7 +133,7 @@ class Booter:
     def sdo(self, node_id: int) -> SdoClient:
         client = self._sdo.get(node_id)
         if client is None:
-            client = SdoClient(self.transport, node_id, self.rt.sdo_timeout, on_other=self._other)
+            client = SdoClient(self.transport, node_id, self.timeouts.sdo_timeout, on_other=self._other)
             self._sdo[node_id] = client
         return client
 
@@ -227,12 +168,14 @@ class Booter:
         self._send(nmt_message(NmtCommand.RESET_COMMUNICATION, 0))
         pending = dict(self.layout.nodes)
         heartbeat_ids = self.layout.heartbeat_ids
-        deadline = time.monotonic() + self.rt.boot_timeout
+        deadline = time.monotonic() + self.timeouts.boot_timeout
         while pending:
             left = deadline - time.monotonic()
             if left <= 0:
                 node = min(pending)
-                raise BootError(f"no boot-up from node {node} on {self.channel} within {self.rt.boot_timeout:.1f} s")
+                raise BootError(
+                    f"no boot-up from node {node} on {self.channel} within {self.timeouts.boot_timeout:.1f} s"
+                )
             try:
                 msg = self.transport.recv(left)
             except TransportError as err:
@@ -261,7 +204,7 @@ class Booter:
         if err.code == SdoAbortCode.TIMEOUT:
             return (
                 f"no SDO answer from {self._name(w.node_id)} (node {w.node_id}) for {where} ({w.what}) "
-                f"within {self.rt.sdo_timeout:.3g} s"
+                f"within {self.timeouts.sdo_timeout:.3g} s"
             )
         if w.index == Obj.MODES_OF_OPERATION:
             return f"drive refused mode CST ({_abort_text(err)})"
@@ -312,7 +255,7 @@ class Booter:
         return self._read(self.layout.bus.drive_node_id, Obj.STATUSWORD, 0, "u16", "statusword")
 
     def _await_state(self, wanted: State, after: str) -> None:
-        deadline = time.monotonic() + self.rt.state_timeout
+        deadline = time.monotonic() + self.timeouts.state_timeout
         while True:
             sw = self._statusword()
             try:
@@ -327,7 +270,7 @@ class Booter:
             if time.monotonic() >= deadline:
                 name = state.value if state is not None else "undefined"
                 raise BootError(
-                    f"drive did not reach {wanted.value} after {after} within {self.rt.state_timeout:.1f} s "
+                    f"drive did not reach {wanted.value} after {after} within {self.timeouts.state_timeout:.1f} s "
                     f"(statusword 0x{sw:04X}, {name})"
                 )
             time.sleep(0.001)
@@ -380,7 +323,7 @@ class Booter:
     def _disable_over_sdo(self, d: int) -> list[str]:
         problems: list[str] = []
         try:
-            client = SdoClient(self.transport, d, min(self.rt.sdo_timeout, 0.2), on_other=self._other)
+            client = SdoClient(self.transport, d, min(self.timeouts.sdo_timeout, 0.2), on_other=self._other)
             client.download(Obj.TARGET_TORQUE, 0, struct.pack("<h", 0))
             client.download(Obj.CONTROLWORD, 0, struct.pack("<H", CONTROLWORD[Command.DISABLE_VOLTAGE]))
         except (SdoError, TransportError) as err:

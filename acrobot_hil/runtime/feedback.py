@@ -16,6 +16,7 @@ import can
 from acrobot_hil.cia import TRUTH_COB_ID_BASE, decode_emcy, decode_heartbeat, emcy_name
 from acrobot_hil.cia.cia402 import Obj
 from acrobot_hil.cia.truth import TRUTH_PAIR, TRUTH_TAU  # the one codec, shared with the emulator
+from acrobot_hil.cia.truth import Truth as Truth  # the one ground-truth type; the loop's modules import it here
 from acrobot_hil.runtime.layout import BusLayout
 from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, SdoGuard, TpdoWatch
 
@@ -41,18 +42,6 @@ class Feedback:
     pos_p: int = 0
     vel_p: int = 0
     last_emcy: int | None = None
-
-
-@dataclass(slots=True)
-class Truth:
-    """The emulator's ground truth (0x7A0..0x7A2), completed by the τ frame."""
-
-    theta_p: float = 0.0
-    theta_a: float = 0.0
-    omega_p: float = 0.0
-    omega_a: float = 0.0
-    tau: float = 0.0
-    sync_count: int = 0
 
 
 @dataclass
@@ -81,10 +70,6 @@ class FrameRouter:
             self._pdo[p.cob_id] = (p.cob_id, p.map.unpack, p.map.size, slots)
         self._emcy = self.layout.emcy_ids
         self._hb = self.layout.heartbeat_ids
-
-    @property
-    def tpdo_ids(self) -> dict[int, str]:
-        return {p.cob_id: p.name for p in self.layout.tpdos}
 
     def handle(self, msg: can.Message, cycle: int, now: float, stale: bool = False) -> bool:
         """Route one frame; True when it was a fresh, well-formed TPDO of this cycle."""

@@ -104,7 +104,7 @@ class CyclicLoop:
     ) -> None:
         self.cfg, self.layout, self.transport, self.controller = cfg, layout, transport, controller
         self.clock = clock or MonotonicClock()
-        self.rt = rt = cfg.runtime
+        self.runtime = runtime = cfg.runtime
         self.lockstep, self.stop, self.dry_run, self.status = lockstep, stop, dry_run, status
         bus = cfg.bus
         self.period = bus.cycle_period
@@ -118,7 +118,7 @@ class CyclicLoop:
         self.rpdo = RpdoEncoder(layout.drive_rpdo1.cob_id, layout.drive_rpdo1.map, TorqueScale(bus.rated_torque))
         self.sync_counter = SyncCounter(bus.sync_counter_overflow)
         stop_cycles = self.policy.stop_cycles
-        self.stats = CycleStats(self.policy.duration_cycles + rt.torque_off_cycles + 2 * stop_cycles + 16)
+        self.stats = CycleStats(self.policy.duration_cycles + runtime.torque_off_cycles + 2 * stop_cycles + 16)
         self.hb_period = bus.heartbeat_producer_ms / 1000.0
         self._hb_msg = heartbeat_message(bus.controller_node_id, NmtState.OPERATIONAL)
         self._misses_tripped = False
@@ -154,7 +154,7 @@ class CyclicLoop:
                     f"bus.sync_source kernel: interface {bus.interface!r} has no kernel-timed periodic send "
                     "(CAN_BCM, socketcan only); use auto or user"
                 )
-        spin_ns = round(self.rt.scheduling.spin * 1e9)
+        spin_ns = round(self.runtime.scheduling.spin * 1e9)
         return WallPacer(self.transport, self.sync_counter, self.clock, self.period_ns, spin_ns)
 
     # --- the pacer's hooks (SlotHooks) ------------------------------------------------------------------
@@ -190,6 +190,8 @@ class CyclicLoop:
         rpdo_msg = self.rpdo.message(CW_DISABLE, 0.0)[0]
         rpdo_msg.data = bytearray(rpdo_msg.data)
         payload, to_permille = self.rpdo.payload, self.rpdo.scale.to_permille
+        # Only where ``send`` is the base class's (send, then taps) may the loop run its halves apart.
+        split_send = type(transport).send is Transport.send
         self.controller.reset()
         transport.add_tap(self.meter.tap)  # from the first cycle on: the boot's frames are not a cycle's
         sampler.heartbeat.start(wall_s(pacer.start()))
@@ -204,8 +206,16 @@ class CyclicLoop:
             decision = policy.step(sample)
             tau = decision.torque
             rpdo_msg.data[:] = payload(decision.controlword, to_permille(tau))
-            transport.send(rpdo_msg)
-            t_rpdo = mono_ns()
+            # ``Transport.send`` in its two halves: the frame leaves, the time is taken, and only then the taps
+            # (wire meter, raw-frame record) see it; they are bookkeeping, not part of getting the RPDO out.
+            if split_send:
+                transport._send(rpdo_msg)
+                t_rpdo = mono_ns()
+                if transport._taps:
+                    transport._run_taps(rpdo_msg, "tx")
+            else:
+                transport.send(rpdo_msg)
+                t_rpdo = mono_ns()
             # Everything below waits until the RPDO is out.
             policy.after_rpdo(sample, tau)
             sampler.after_rpdo(now_s)
@@ -272,11 +282,10 @@ class CyclicLoop:
     def _check_misses(self, cycle: int) -> None:
         """Trip once when the consecutive misses reach the limit; ``>=``, since one stall adds many."""
         stats = self.stats
-        if self._misses_tripped or stats.consecutive_misses < self.rt.max_consecutive_misses:
+        if self._misses_tripped or stats.consecutive_misses < self.runtime.max_consecutive_misses:
             return
         self._misses_tripped = True
         lost = f", {stats.lost} lost slots so far" if stats.lost else ""
-        reason = (
-            f"{stats.consecutive_misses} consecutive deadline misses (limit {self.rt.max_consecutive_misses}{lost})"
-        )
+        limit = self.runtime.max_consecutive_misses
+        reason = f"{stats.consecutive_misses} consecutive deadline misses (limit {limit}{lost})"
         self.safety.add(SafetyEvent("deadline_miss", reason, cycle, trip=True))

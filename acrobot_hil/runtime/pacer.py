@@ -57,6 +57,20 @@ class SlotHooks(Protocol):
     def stale(self, msg: can.Message, now_s: float) -> None: ...
 
 
+class NoHooks:
+    """``SlotHooks`` that do nothing: for a pacer driven without a loop (``bench/sync_jitter.py``, the vcan
+    kernel-SYNC helper), where no frame needs routing and no lost slot needs counting."""
+
+    def begin(self, slot: Slot) -> None:
+        pass
+
+    def drain(self, now_s: float) -> None:
+        pass
+
+    def stale(self, msg: can.Message, now_s: float) -> None:
+        pass
+
+
 @dataclass(slots=True)
 class Slot:
     """One cycle's place on the time grid (monotonic ns). Reused from cycle to cycle: read, don't keep."""
@@ -90,8 +104,10 @@ class Pacer(Protocol):
 
 
 def wall_s(wall_ns: int) -> float:
-    """Time for heartbeats (produced and consumed): the wall clock in both pacings, because the
-    nodes' heartbeat producers and consumers run on the wall clock even in lockstep."""
+    """Time for heartbeats (produced and consumed): the wall clock in both pacings. The controller's
+    heartbeat consumer runs on it, and the nodes' producers do; in lockstep the drive's consumer
+    counts a beat overdue only when it is late in SYNC time as well (firmware_sim/clock.py), so a
+    slow host cannot trip it."""
     return wall_ns / 1e9
 
 

@@ -15,6 +15,7 @@ number and the sample's grid time.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from acrobot_hil.cia import Obj, State
@@ -75,20 +76,23 @@ class CyclePolicy:
         *,
         dry_run: bool = False,
     ) -> None:
-        rt, bus = cfg.runtime, cfg.bus
+        runtime, bus = cfg.runtime, cfg.bus
         self.controller, self.log, self.stop, self.dry_run = controller, log, stop, dry_run
         self.period = bus.cycle_period
-        self.duration_cycles = round(rt.duration / self.period)
+        self.duration_cycles = round(runtime.duration / self.period)
         self.guard = TorqueGuard(cfg.limits.torque)
         self.envelope = Envelope(cfg.limits, AcrobotModel.from_params(cfg.controller_model))
         self.torque_scale = TorqueScale(bus.rated_torque)
         self.tracking, self._sentinels = torque_tracking(cfg, layout)
-        stop_cycles = StopSequence.cycles_for(rt.stop_timeout, self.period)
+        stop_cycles = StopSequence.cycles_for(runtime.stop_timeout, self.period)
         self.stop_cycles = stop_cycles
-        self.sequence = StopSequence(rt.torque_off_cycles, stop_cycles)
+        self.sequence = StopSequence(runtime.torque_off_cycles, stop_cycles)
         self.stop_reason = "end"  # "end", "signal", or the tripping event's kind
         self._dry_kinds: set[str] = set()
         self._track = False  # this cycle's sample is one the torque-tracking monitor judges
+        # What the law defers until the RPDO is out (the Kalman stage's prediction), looked up once.
+        hook = getattr(controller, "after_command", None)
+        self._after_command: Callable[[], None] | None = hook if callable(hook) else None
         self.decision = Decision()
 
     @property
@@ -125,7 +129,10 @@ class CyclePolicy:
     def after_rpdo(self, s: Sample, tau: float) -> None:
         """Once the RPDO is out: the torque-tracking check on this cycle's sample, then the torque just sent
         as what the drive must deliver. A tracking trip found here stops the run from the next cycle on
-        (the monitor's hold time is tens of cycles: one more is nothing)."""
+        (the monitor's hold time is tens of cycles: one more is nothing). First the law's deferred work
+        (``after_command``: the estimator's prediction for the next cycle)."""
+        if self._after_command is not None:
+            self._after_command()
         tracking = self.tracking
         if tracking is None:
             return

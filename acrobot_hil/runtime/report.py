@@ -134,7 +134,7 @@ class Reporter:
         )
         # Every law: the CoM of the measured state; T_s, R_s only where the law has virtual inputs (Kapitza).
         c = com_state(self._com_model, st.theta_p, st.theta_a, st.omega_p, st.omega_a)
-        virtual = getattr(self._law, "last_virtual", None)
+        virtual = self._law.telemetry()
         t_s, r_s = (virtual.T_s, virtual.R_s) if virtual is not None else (None, None)
         log(
             topics.COM,

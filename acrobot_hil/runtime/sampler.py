@@ -28,10 +28,10 @@ from acrobot_hil.safety import HeartbeatWatch, SafetyEvent, SafetyLog, SdoGuard,
 
 
 def joint_converter(cfg: AcrobotConfig) -> JointConverter:
-    bus, rt = cfg.bus, cfg.runtime
+    bus, runtime = cfg.bus, cfg.runtime
     return JointConverter(
-        JointScale.from_config(bus.encoder_counts_per_rev, rt.proximal),
-        JointScale.from_config(bus.drive_counts_per_rev, rt.active),
+        JointScale.from_config(bus.encoder_counts_per_rev, runtime.proximal),
+        JointScale.from_config(bus.drive_counts_per_rev, runtime.active),
     )
 
 
@@ -65,21 +65,21 @@ class FeedbackSampler:
         now_ns: Callable[[], int],
         lockstep: bool,
     ) -> None:
-        rt, bus = cfg.runtime, cfg.bus
-        self.rt, self.log, self.transport, self.lockstep = rt, log, transport, lockstep
+        runtime, bus = cfg.runtime, cfg.bus
+        self.runtime, self.log, self.transport, self.lockstep = runtime, log, transport, lockstep
         self._now_ns = now_ns
         self.period = bus.cycle_period
         self.period_ns = round(self.period * 1e9)
-        self.tpdo = TpdoWatch({p.cob_id: p.name for p in layout.tpdos}, rt.tpdo_timeout_cycles)
+        self.tpdo = TpdoWatch({p.cob_id: p.name for p in layout.tpdos}, runtime.tpdo_timeout_cycles)
         consumer = bus.heartbeat_consumer_ms / 1000.0
         self.heartbeat = HeartbeatWatch({n: consumer for n in layout.nodes}, layout.nodes)
         self.router = FrameRouter(layout, self.tpdo, self.heartbeat, log, on_truth=on_truth, sdo_guard=sdo_guard)
         self.converter = joint_converter(cfg)
-        self.max_step = rt.max_angle_step
-        self._poll = rt.scheduling.poll_tpdos and not lockstep  # lockstep waits are not deadlines
-        self._wait_ns = round(rt.tpdo_wait * self.period_ns)
-        self._lockstep_wait_ns = round(rt.lockstep_tpdo_wait * 1e9)
-        self._lockstep_gap_ns = round(rt.lockstep_tpdo_gap * 1e9)
+        self.max_step = runtime.max_angle_step
+        self._poll = runtime.scheduling.poll_tpdos and not lockstep  # lockstep waits are not deadlines
+        self._wait_ns = round(runtime.tpdo_wait * self.period_ns)
+        self._lockstep_wait_ns = round(runtime.lockstep_tpdo_wait * 1e9)
+        self._lockstep_gap_ns = round(runtime.lockstep_tpdo_gap * 1e9)
         self.cycle = 0  # the cycle frames are routed for; the loop sets it before each slot
         self.t_tpdos_in = -1  # monotonic ns when the last TPDO of this cycle came in; -1 = not all came
         self.comms_lost = False
@@ -202,6 +202,6 @@ class FeedbackSampler:
         joint = "θ_p" if jump_p > limit else "θ_a"
         span = "one cycle" if gap == 1 else f"{gap} cycles"
         reason = f"{joint} jumped {max(jump_p, jump_a):.3f} rad in {span}; sample not used"
-        trip = self._glitch_run >= self.rt.tpdo_timeout_cycles
+        trip = self._glitch_run >= self.runtime.tpdo_timeout_cycles
         self.log.add(SafetyEvent("encoder_glitch", reason, cycle, trip=trip))
         return False

@@ -99,57 +99,57 @@ class RealtimeSetup:
 
 def setup_realtime(cfg: Scheduling, warn: Callable[[str], None] | None = None) -> RealtimeSetup:
     """Apply what ``cfg`` asks for to the calling thread; call ``warn`` once with what was refused."""
-    rt = RealtimeSetup()
+    setup = RealtimeSetup()
     if not cfg.realtime:
-        return rt
+        return setup
     if hasattr(os, "sched_setscheduler"):
         try:
             old = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.priority))
-            rt._old_policy = old
-            rt.applied.append(f"SCHED_FIFO {cfg.priority}")
+            setup._old_policy = old
+            setup.applied.append(f"SCHED_FIFO {cfg.priority}")
         except OSError as err:
-            rt.unavailable.append(f"SCHED_FIFO: {err.strerror or err}")
+            setup.unavailable.append(f"SCHED_FIFO: {err.strerror or err}")
     else:
-        rt.unavailable.append("SCHED_FIFO: not supported on this OS")
+        setup.unavailable.append("SCHED_FIFO: not supported on this OS")
     if cfg.cpu is not None:
         try:
             old_aff = os.sched_getaffinity(0)
             os.sched_setaffinity(0, {cfg.cpu})
-            rt._old_affinity = old_aff
-            rt.applied.append(f"CPU {cfg.cpu}")
+            setup._old_affinity = old_aff
+            setup.applied.append(f"CPU {cfg.cpu}")
         except (OSError, AttributeError) as err:
-            rt.unavailable.append(f"CPU affinity {cfg.cpu}: {getattr(err, 'strerror', None) or err}")
+            setup.unavailable.append(f"CPU affinity {cfg.cpu}: {getattr(err, 'strerror', None) or err}")
     if cfg.lock_memory:
         if _LIBC is not None and _LIBC.mlockall(_MCL_CURRENT | _MCL_FUTURE) == 0:
-            rt._locked = True
-            rt.applied.append("mlockall")
+            setup._locked = True
+            setup.applied.append("mlockall")
         else:
             errno = ctypes.get_errno()
-            rt.unavailable.append(f"mlockall: {os.strerror(errno) if errno else 'libc not found'}")
+            setup.unavailable.append(f"mlockall: {os.strerror(errno) if errno else 'libc not found'}")
     if cfg.freeze_gc:
         # Collect once, then move every live object out of the collector's sight and stop it:
         # no collection pause can land inside a cycle.
         gc.collect()
-        rt._gc_was_enabled = gc.isenabled()
+        setup._gc_was_enabled = gc.isenabled()
         gc.freeze()
         gc.disable()
-        rt._gc_frozen = True
-        rt.applied.append("frozen GC")
-    message = rt.warning()
+        setup._gc_frozen = True
+        setup.applied.append("frozen GC")
+    message = setup.warning()
     if message and warn is not None:
         warn(message)
-    return rt
+    return setup
 
 
-def promote_threads(names: tuple[str, ...], priority: int, rt: RealtimeSetup) -> list[str]:
+def promote_threads(names: tuple[str, ...], priority: int, setup: RealtimeSetup) -> list[str]:
     """Give this process's helper threads (by name) SCHED_FIFO just below the loop.
 
     Only done when the loop itself got SCHED_FIFO. Why: a helper thread holding the GIL while
     the OS preempts it for unrelated load would block the real-time loop (priority inversion
     through the GIL); at FIFO the whole process outranks ordinary load. Returns what was promoted.
     """
-    if not any(a.startswith("SCHED_FIFO") for a in rt.applied):
+    if not any(a.startswith("SCHED_FIFO") for a in setup.applied):
         return []
     done: list[str] = []
     for thread in threading.enumerate():

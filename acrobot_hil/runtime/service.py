@@ -27,16 +27,15 @@ from acrobot_hil.command import RpdoEncoder, TorqueScale
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.config.mpc import resolve_solve
 from acrobot_hil.control import make_controller
-from acrobot_hil.control.mpc_stats import MpcStats
 from acrobot_hil.live import LiveAddress, LiveStats
 from acrobot_hil.recorder import Recorder, RecorderError, RunMetadata, topics
 from acrobot_hil.runtime.boot import Booter, BootError
 from acrobot_hil.runtime.layout import BusLayout, LayoutError
 from acrobot_hil.runtime.loop import CyclicLoop, LoopClock, LoopResult, run_topics
 from acrobot_hil.runtime.scheduling import RealtimeSetup, promote_threads, setup_realtime
+from acrobot_hil.runtime.service_summary import summary_rows
 from acrobot_hil.runtime.signals import StopRequest, stop_on_signals
-from acrobot_hil.runtime.status import StatusLine, table
-from acrobot_hil.safety.events import count_kinds
+from acrobot_hil.runtime.status import StatusLine
 
 EXIT_OK = 0
 EXIT_EXCEPTION = 1
@@ -62,7 +61,8 @@ class RunOptions:
     dry_run: bool = False
     show_status: bool = True
     stop: StopRequest = field(default_factory=StopRequest)
-    # Tests hook the emulator (fault injection, the watchdog test) through this.
+    # The built-in emulator, supplied from the top (acrobot_hil.cli.emulator.builtin_emulator): the runtime
+    # never names firmware_sim. Tests hook the emulator (fault injection, the watchdog test) through this.
     emulator_factory: EmulatorFactory | None = None
     # Tests inject time (a stall longer than any sleep they could afford) through this.
     clock: LoopClock | None = None
@@ -92,16 +92,6 @@ class RunOutcome:
 def default_log_path(now: _dt.datetime | None = None) -> Path:
     now = now or _dt.datetime.now(_dt.UTC)
     return Path("logs") / f"run-{now.strftime('%Y%m%dT%H%M%S.%f')[:-3]}Z.mcap"
-
-
-def builtin_emulator(cfg: AcrobotConfig, transport: Transport, on_truth: TruthCallback) -> EmulatorLike:
-    """The emulator of an in-process run. Ground truth comes through the callback, not as frames:
-    three frames fewer per cycle on a bus that deep-copies every frame for every receiver."""
-    from firmware_sim import Emulator  # the plant lives outside the controller package
-
-    emu_cfg = cfg.model_copy(update={"emulator": cfg.emulator.model_copy(update={"truth_frames": False})})
-    emulator: EmulatorLike = Emulator(emu_cfg, transport, on_truth=on_truth)
-    return emulator
 
 
 def emergency_off(cfg: AcrobotConfig, layout: BusLayout, transport: Transport) -> list[str]:
@@ -181,14 +171,17 @@ class Service:
                 return RunOutcome(EXIT_BOOT, str(err), None)
             stack.callback(transport.close)
             if opts.builtin:
+                if opts.emulator_factory is None:
+                    return RunOutcome(
+                        EXIT_USAGE, "no bus named and no emulator factory given (RunOptions.emulator_factory)", None
+                    )
                 # The emulator speaks for two nodes on one bus object: its pending frames go lowest id first.
                 if wire:
                     emu_transport = open_transport(interface, channel, cfg.bus.bitrate, tx_queue="priority")
                 else:
                     emu_transport = open_transport("virtual", channel)
                 stack.callback(emu_transport.close)
-                factory = opts.emulator_factory or builtin_emulator
-                emulator = factory(cfg, emu_transport, lambda sample: self._truth(sample))
+                emulator = opts.emulator_factory(cfg, emu_transport, lambda sample: self._truth(sample))
                 emulator.start()
                 stack.callback(emulator.stop)
             meta = RunMetadata.collect(
@@ -251,7 +244,9 @@ class Service:
                     encode_errors=counts.get("encode_errors", 0),
                 )
             outcome.controller_stats = getattr(controller, "stats", None)
-            outcome.summary = self._summary(outcome, loop, interface, channel, recorder_stats)
+            outcome.summary = summary_rows(
+                cfg, outcome, lockstep=self.lockstep, dry_run=opts.dry_run, interface=interface, channel=channel
+            )
         return outcome
 
     _recorder: Recorder | None = None
@@ -270,7 +265,7 @@ class Service:
                     "theta_a": sample.theta_a,
                     "omega_p": sample.omega_p,
                     "omega_a": sample.omega_a,
-                    "tau_applied": sample.tau_applied,
+                    "tau_applied": sample.tau,
                 },
             )
 
@@ -306,9 +301,11 @@ class Service:
             sched = cfg.runtime.scheduling
             if self.lockstep:
                 sched = sched.model_copy(update={"realtime": False})
-            rt = setup_realtime(sched, lambda w: self.echo(f"warning: {w}"))
-            for name in promote_threads(("firmware-sim", "mcap-recorder"), cfg.runtime.scheduling.priority - 1, rt):
-                rt.applied.append(f"{name} thread SCHED_FIFO")
+            realtime = setup_realtime(sched, lambda w: self.echo(f"warning: {w}"))
+            for name in promote_threads(
+                ("firmware-sim", "mcap-recorder"), cfg.runtime.scheduling.priority - 1, realtime
+            ):
+                realtime.applied.append(f"{name} thread SCHED_FIFO")
             old_switch = sys.getswitchinterval()
             # The recorder's writer thread holds the GIL while it encodes; a short switch interval bounds
             # how long the loop waits for it after waking (default 5 ms would be five whole cycles).
@@ -327,11 +324,14 @@ class Service:
                     raise
                 extra = f" (emergency off problems: {'; '.join(problems)})" if problems else ""
                 return RunOutcome(
-                    EXIT_EXCEPTION, f"loop failed at cycle {loop.cycle}: {reason}; torque off{extra}", None, realtime=rt
+                    EXIT_EXCEPTION,
+                    f"loop failed at cycle {loop.cycle}: {reason}; torque off{extra}",
+                    None,
+                    realtime=realtime,
                 )
             finally:
                 sys.setswitchinterval(old_switch)
-                rt.restore()
+                realtime.restore()
             _pre_operational(layout, transport)
             # The closing NMT frames went through the tap after the last cycle's records: log them
             # too, before the recorder closes.
@@ -340,85 +340,8 @@ class Service:
                 code, message = EXIT_SAFETY, f"safety stop: {result.trip.line()}"
             else:
                 code, message = EXIT_OK, None
-            return RunOutcome(code, message, None, result=result, realtime=rt, boot_steps=boot.steps)
-
-    def _summary(
-        self, outcome: RunOutcome, loop: CyclicLoop, interface: str, channel: str, rec: Any
-    ) -> list[tuple[str, str]]:
-        cfg = self.cfg
-        rows: list[tuple[str, str]] = [
-            (
-                "bus",
-                f"{interface} {channel} @ {cfg.bus.cycle_rate:g} Hz ({'lockstep' if self.lockstep else 'wall clock'})",
-            ),
-            ("controller", cfg.controller.kind + (" (dry run: zero torque)" if self.opts.dry_run else "")),
-        ]
-        r = outcome.result
-        if r is not None:
-            s = r.stats.summary()
-
-            def us(p: Any) -> str:
-                return f"p50 {p.p50 * 1e6:.0f} µs, p99 {p.p99 * 1e6:.0f} µs, max {p.max * 1e6:.0f} µs"
-
-            rows += [
-                ("cycles", f"{r.cycles} ({r.run_cycles} balancing, {r.cycles - r.run_cycles} stopping)"),
-                ("stop", r.stop_reason + (f" — {r.trip.reason}" if r.trip is not None else "")),
-                ("wake-up jitter", us(s.jitter) if not self.lockstep else "n/a (lockstep)"),
-                ("SYNC→RPDO", us(s.latency)),
-                ("last TPDO→RPDO", us(s.host) if s.host is not None else "n/a"),
-                ("bus load", _bus_load(s, cfg.bus.bitrate, cfg.bus.cycle_period)),
-                ("deadline misses", f"{s.misses}" + (f" ({s.lost} lost slots)" if s.lost else "")),
-                ("TPDOs missing", ", ".join(f"{k} {v}" for k, v in r.missing_tpdos.items())),
-                ("TPDOs late", ", ".join(f"{k} {v}" for k, v in r.late_tpdos.items())),
-                ("bad frames", str(r.bad_frames)),
-                ("torque", f"peak {r.peak_torque:.1f} N·m, clamped {r.clamped_cycles} cycles"),
-                *_solver_rows(outcome.controller_stats),
-                ("final drive state", r.final_drive_state),
-                ("safety events", ", ".join(f"{k} {v}" for k, v in sorted(count_kinds(r.events).items())) or "none"),
-            ]
-        if outcome.realtime is not None:
-            rt = outcome.realtime
-            rows.append(("real-time", ", ".join(rt.applied) or "off"))
-            if rt.unavailable:
-                rows.append(("not permitted", "; ".join(rt.unavailable)))
-        rows.append(("recorder", f"queued {rec.queued}, written {rec.written}, dropped {rec.dropped}"))
-        if outcome.live is not None:
-            lv = outcome.live
-            rows.append(
-                (
-                    "live view",
-                    f"{outcome.live_url}: queued {lv.queued}, sent {lv.published}, "
-                    f"no subscriber {lv.unsubscribed}, dropped {lv.dropped}",
-                )
-            )
-        if outcome.log_path is not None:
-            rows.append(("log", str(outcome.log_path)))
-        return rows
-
-
-def _bus_load(s: Any, bitrate: int | None, period: float) -> str:
-    """Bits on the wire per cycle ÷ (bitrate × period), from the frames the controller's transport passed."""
-    load, bits = s.bus_load(bitrate, period), s.wire_bits
-    if bits is None:
-        return "n/a"
-    per = f"{bits.p50:.0f} / {bits.p99:.0f} / {bits.max:.0f} bits per cycle (p50 / p99 / max)"
-    if load is None:
-        return f"n/a (no bit rate); {per}"
-    return f"p50 {load.p50:.1%}, p99 {load.p99:.1%}, max {load.max:.1%} of {bitrate:g} bit/s; {per}"
-
-
-def _solver_rows(stats: Any) -> list[tuple[str, str]]:
-    if not isinstance(stats, MpcStats):
-        return []
-    times = sorted(stats.solve_times)
-    median = f", median {times[len(times) // 2] * 1e3:.1f} ms, max {stats.solve_time_max * 1e3:.1f} ms" if times else ""
-    where = "background" if stats.background else "inline"
-    return [("mpc solves", f"{stats.solves} ({where}), {stats.failed} failed, {stats.skipped} skipped{median}")]
+            return RunOutcome(code, message, None, result=result, realtime=realtime, boot_steps=boot.steps)
 
 
 def run_service(cfg: AcrobotConfig, opts: RunOptions, echo: Callable[[str], None] | None = None) -> RunOutcome:
     return Service(cfg, opts, echo).run()
-
-
-def format_summary(rows: list[tuple[str, str]]) -> str:
-    return table(rows)

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from acrobot_hil.config.models import Limits
-from acrobot_hil.dynamics.com import com_state
 from acrobot_hil.dynamics.model import AcrobotModel
 from acrobot_hil.dynamics.state import JointState
 from acrobot_hil.safety.events import SafetyEvent, SafetyLog
@@ -56,13 +55,24 @@ class Envelope:
 
     limits: Limits
     model: AcrobotModel
+    # The CoM's lever arms (m), read off the model once: the check needs only θ_s, not ``com_state``'s eight
+    # fields (it runs before the RPDO every cycle).
+    _k_p: float = field(init=False, repr=False)
+    _k_a: float = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        m = self.model
+        ms = m.total_mass
+        object.__setattr__(self, "_k_p", (m.m_p * m.lc_p + m.m_a * m.l_p) / ms)
+        object.__setattr__(self, "_k_a", m.m_a * m.lc_a / ms)
 
     def check(self, s: JointState, cycle: int, log: SafetyLog, trip: bool = True) -> bool:
         """True when the state is inside. With ``trip=False`` (dry run) violations are only logged."""
         lim = self.limits
         v = lim.joint_velocity
         # A NaN state fails every comparison below, so test finiteness first.
-        if not all(math.isfinite(x) for x in s):
+        isfinite = math.isfinite  # four calls, not a generator: this runs before every RPDO
+        if not (isfinite(s.theta_p) and isfinite(s.theta_a) and isfinite(s.omega_p) and isfinite(s.omega_a)):
             log.add(SafetyEvent("nan_guard", f"non-finite measured state {tuple(s)}", cycle, trip=trip))
             return False
         if abs(s.omega_p) > v or abs(s.omega_a) > v:
@@ -80,7 +90,11 @@ class Envelope:
             reason = f"|θ_a| = {math.degrees(abs(s.theta_a)):.1f}° beyond {math.degrees(lim.theta_a_max):.1f}°"
             log.add(SafetyEvent("angle_limit", reason, cycle, trip=trip))
             return False
-        theta_s = com_state(self.model, s.theta_p, s.theta_a, s.omega_p, s.omega_a).theta_s
+        # θ_s of ``com_state`` (the same expressions, so the same bits), without its velocities.
+        k_p, k_a, q = self._k_p, self._k_a, s.theta_p + s.theta_a
+        theta_s = -math.atan2(
+            -k_p * math.sin(s.theta_p) - k_a * math.sin(q), k_p * math.cos(s.theta_p) + k_a * math.cos(q)
+        )
         theta_s = from_equilibrium(theta_s, lim.posture)
         if abs(theta_s) > lim.com_angle_max:
             reason = f"|θ_s| = {math.degrees(abs(theta_s)):.1f}° beyond {math.degrees(lim.com_angle_max):.1f}°"

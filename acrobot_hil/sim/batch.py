@@ -9,8 +9,9 @@ the control rate through its ``torque_batch`` and held (zero-order hold) between
 samples, exactly as the real loop and the scalar ``rk4_step`` simulation do.
 
 Per-case variation (torque limit, noise levels, delays, plant friction, random
-passive-joint torque pulses) lives in :class:`CaseParams`, whose arrays are sliced
-with the initial states, so a whole robustness category can run as one batch.
+passive-joint torque pulses) lives in :class:`CaseParams` (``sim.cases``), whose arrays
+are sliced with the initial states, so a whole robustness category can run as one batch;
+the outcomes are ``sim.outcome``'s. This module is the integrator and the chunk driver.
 
 Chunks are independent, so they are handed to any ``concurrent.futures.Executor``
 (a ``ProcessPoolExecutor``, or Dask's ``Client.get_executor()`` to scale past
@@ -19,221 +20,24 @@ one machine); without one they run in this process.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import Executor, Future, as_completed
-from dataclasses import dataclass, field, fields, replace
-from enum import IntEnum
-from typing import Any, Protocol
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from acrobot_hil.closedloop.actuation import Actuator
 from acrobot_hil.closedloop.core import PlantStep, Sensor, SensorSpec
-from acrobot_hil.closedloop.success import CONVERGE_ANGLE, CONVERGE_RATE, CONVERGE_WINDOW, Settling, converged
-from acrobot_hil.config.models import PlantParams, TipForce
+from acrobot_hil.closedloop.success import Settling
+from acrobot_hil.config.models import PlantParams
+from acrobot_hil.control.batch import BatchLaw
 from acrobot_hil.dynamics import AcrobotModel, JointState
+from acrobot_hil.sim.cases import BatchSettings, CaseParams, FloatArray, pulse_schedule
+from acrobot_hil.sim.outcome import BatchResult, Outcome, classify
 
-FloatArray = NDArray[np.float64]
-
-
-class BatchController(Protocol):
-    """What the batch integrator needs from a controller (every ``Controller`` of this project)."""
-
-    def torque_batch(self, state: JointState, t: float) -> Any: ...
-
-    def reset(self) -> None: ...
-
-
-ControllerFactory = Callable[[], BatchController]
+ControllerFactory = Callable[[], BatchLaw]
 """Builds a fresh controller per chunk; must be picklable to run on a process or Dask executor."""
-
-
-class Outcome(IntEnum):
-    CONVERGED = 0
-    DIVERGED = 1
-    HELICOPTER = 2
-
-
-@dataclass(frozen=True)
-class BatchSettings:
-    """Settings shared by every case of a batch (SI units)."""
-
-    duration: float = 10.0
-    step: float = 1e-3
-    control_rate: float = 1000.0
-    disturbances: tuple[TipForce, ...] = ()
-    seed: int = 0
-    chunk_size: int = 1024
-    converge_angle: float = CONVERGE_ANGLE
-    converge_rate: float = CONVERGE_RATE
-    converge_window: float = CONVERGE_WINDOW
-    helicopter_window: float = 2.0
-    pulse_count: int = 0
-    pulse_duration: float = 0.1
-    pulse_window: tuple[float, float] = (1.0, 5.0)
-    max_rate: float = 200.0
-    record_every: int = 0
-    velocity_sample_time: float | None = None  # differenced velocity (cases that ask): None = one control period
-    velocity_filter_tau: float = 0.0  # its low-pass (s); 0 = the raw difference
-
-    @property
-    def velocity_sample_steps(self) -> int:
-        t_s = 1.0 / self.control_rate if self.velocity_sample_time is None else self.velocity_sample_time
-        ratio = t_s / self.step
-        n = round(ratio)
-        if n < 1 or abs(ratio - n) > 1e-6 * max(1.0, ratio):
-            raise ValueError(f"velocity sample time {t_s} s is not a whole number of {self.step} s steps")
-        return n
-
-    @property
-    def steps_per_control(self) -> int:
-        ratio = 1.0 / (self.control_rate * self.step)
-        n = round(ratio)
-        if n < 1 or abs(ratio - n) > 1e-6:
-            raise ValueError(f"control period 1/{self.control_rate} Hz is not a whole number of {self.step} s steps")
-        return n
-
-    @property
-    def total_steps(self) -> int:
-        return round(self.duration / self.step)
-
-
-@dataclass(frozen=True)
-class CaseParams:
-    """Per-case arrays (length N). ``uniform`` builds them from scalars."""
-
-    torque_limit: FloatArray
-    angle_noise_std: FloatArray
-    velocity_noise_std: FloatArray
-    torque_noise_std: FloatArray
-    measurement_delay_steps: NDArray[np.int64]  # plant steps
-    command_delay_periods: NDArray[np.int64]  # control periods (the drive applies a command whole cycles late)
-    viscous_p: FloatArray
-    viscous_a: FloatArray
-    coulomb_p: FloatArray
-    coulomb_a: FloatArray
-    pulse_amplitude: FloatArray
-    counts_per_rev: NDArray[np.int64]  # both joints' angles quantised to this many counts; 0 = exact
-    difference_velocity: NDArray[np.bool_]  # velocity differenced from those counts (firmware), else exact
-
-    @classmethod
-    def uniform(
-        cls,
-        n: int,
-        plant: PlantParams,
-        settings: BatchSettings,
-        *,
-        torque_limit: float | None = None,
-        angle_noise_std: float = 0.0,
-        velocity_noise_std: float = 0.0,
-        torque_noise_std: float = 0.0,
-        measurement_delay: float = 0.0,
-        command_delay: float = 0.0,
-        pulse_amplitude: float = 0.0,
-        counts_per_rev: int = 0,
-        difference_velocity: bool = False,
-    ) -> CaseParams:
-        f = plant.friction
-
-        def full(v: float) -> FloatArray:
-            return np.full(n, float(v))
-
-        return cls(
-            torque_limit=full(math.inf if torque_limit is None else torque_limit),
-            angle_noise_std=full(angle_noise_std),
-            velocity_noise_std=full(velocity_noise_std),
-            torque_noise_std=full(torque_noise_std),
-            measurement_delay_steps=np.full(n, round(measurement_delay / settings.step), dtype=np.int64),
-            command_delay_periods=np.full(n, round(command_delay * settings.control_rate), dtype=np.int64),
-            viscous_p=full(f.viscous_p),
-            viscous_a=full(f.viscous_a),
-            coulomb_p=full(f.coulomb_p),
-            coulomb_a=full(f.coulomb_a),
-            pulse_amplitude=full(pulse_amplitude),
-            counts_per_rev=np.full(n, counts_per_rev, dtype=np.int64),
-            difference_velocity=np.full(n, difference_velocity, dtype=np.bool_),
-        )
-
-    def __len__(self) -> int:
-        return len(self.torque_limit)
-
-    def take(self, idx: slice | NDArray[np.int64]) -> CaseParams:
-        return CaseParams(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
-
-    @staticmethod
-    def concat(parts: Sequence[CaseParams]) -> CaseParams:
-        return CaseParams(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(CaseParams)})
-
-
-@dataclass
-class BatchResult:
-    """Per-case outcome; ``trajectory`` is filled only when ``record_every`` > 0."""
-
-    final: JointState
-    outcome: NDArray[np.int8]
-    peak_torque: FloatArray  # max |τ_a| applied to the plant (after limit and noise)
-    peak_torque_raw: FloatArray  # max |τ_a| the controller asked for
-    blown_up: NDArray[np.bool_]
-    time: FloatArray = field(default_factory=lambda: np.zeros(0))
-    trajectory: FloatArray = field(default_factory=lambda: np.zeros((0, 0, 5)))  # (T, N, [θp, θa, ωp, ωa, τ])
-
-    def __len__(self) -> int:
-        return len(self.outcome)
-
-    def fractions(self) -> dict[str, float]:
-        n = max(len(self.outcome), 1)
-        return {o.name.lower(): float(np.count_nonzero(self.outcome == o)) / n for o in Outcome}
-
-    @staticmethod
-    def concat(parts: Sequence[BatchResult]) -> BatchResult:
-        def cat(get: Callable[[BatchResult], Any], axis: int = 0) -> Any:
-            return np.concatenate([get(p) for p in parts], axis=axis)
-
-        recorded = all(p.trajectory.size for p in parts)
-        return BatchResult(
-            final=JointState(*(cat(lambda p, k=k: p.final[k]) for k in range(4))),  # type: ignore[misc]
-            outcome=cat(lambda p: p.outcome),
-            peak_torque=cat(lambda p: p.peak_torque),
-            peak_torque_raw=cat(lambda p: p.peak_torque_raw),
-            blown_up=cat(lambda p: p.blown_up),
-            time=parts[0].time if recorded else np.zeros(0),
-            trajectory=cat(lambda p: p.trajectory, axis=1) if recorded else np.zeros((0, 0, 5)),
-        )
-
-
-def classify(
-    final: JointState,
-    theta_a_window_start: FloatArray,
-    blown_up: NDArray[np.bool_],
-    settings: BatchSettings,
-    upright_since: FloatArray | None = None,
-) -> NDArray[np.int8]:
-    """Converged: ``closedloop.success.converged`` (θ_p modulo 2π, θ_a UNWRAPPED, inside the bands over the
-    run's last ``converge_window`` s; ``upright_since`` per case, NaN = outside; None = judge the final state
-    alone). Helicopter: otherwise, if the active link made at least one full turn in the final window.
-    Diverged: everything else (fell, folded, wandered, turned the elbow over, or blew up numerically)."""
-    fin = JointState(*(np.asarray(v, dtype=float) for v in final))
-    since = np.zeros(fin.theta_p.shape) if upright_since is None else upright_since
-    near = converged(
-        fin, since, settings.duration, settings.converge_angle, settings.converge_rate, settings.converge_window
-    )
-    spinning = np.abs(fin.theta_a - theta_a_window_start) >= 2.0 * math.pi
-    out = np.full(fin.theta_p.shape, Outcome.DIVERGED, dtype=np.int8)
-    out[spinning] = Outcome.HELICOPTER
-    out[near] = Outcome.CONVERGED
-    out[blown_up] = Outcome.DIVERGED
-    return out
-
-
-def pulse_schedule(n: int, settings: BatchSettings, seed: int) -> tuple[FloatArray, FloatArray]:
-    """Start times (N, K) and signs (N, K) of K passive-joint torque pulses per case."""
-    rng = np.random.default_rng([seed, 0x50])
-    lo, hi = settings.pulse_window
-    starts = rng.uniform(lo, hi, size=(n, settings.pulse_count))
-    signs = rng.choice([-1.0, 1.0], size=(n, settings.pulse_count))
-    return starts, signs
 
 
 def simulate_chunk(
@@ -424,5 +228,16 @@ def simulate_batch(
     return BatchResult.concat([r for r in results if r is not None])
 
 
-def with_duration(settings: BatchSettings, duration: float) -> BatchSettings:
-    return replace(settings, duration=duration)
+__all__ = [
+    "BatchLaw",
+    "BatchResult",
+    "BatchSettings",
+    "CaseParams",
+    "ControllerFactory",
+    "FloatArray",
+    "Outcome",
+    "classify",
+    "pulse_schedule",
+    "simulate_batch",
+    "simulate_chunk",
+]

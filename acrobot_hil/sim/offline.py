@@ -21,16 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from acrobot_hil.closedloop.core import PlantStep, Sensor, actuator, sensor_spec
-from acrobot_hil.closedloop.success import CONVERGE_ANGLE, CONVERGE_RATE, Settling, is_upright
+from acrobot_hil.closedloop.success import Settling, is_upright
 from acrobot_hil.config.emulator import true_plant
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.base import Controller
 from acrobot_hil.dynamics import AcrobotModel, JointState
 from acrobot_hil.dynamics.angles import wrap_angle
 from acrobot_hil.dynamics.disturbance import tip_force_at
-
-UPRIGHT_ANGLE_TOL = CONVERGE_ANGLE
-UPRIGHT_RATE_TOL = CONVERGE_RATE
 
 __all__ = ["Sample", "SimResult", "is_upright", "simulate", "wrap_angle"]
 

@@ -43,8 +43,8 @@ class SimRecorderTap:
         )
         rec.log(topics.COMMAND, t, {"tau_a": sample.tau_a, "tau_raw": sample.tau_raw})
         c = com_state(self._model, *sample.true)
-        # Only the Kapitza laws have virtual SIP inputs (eqs 27–28); for the others the keys are omitted.
-        virtual = getattr(controller, "last_virtual", None)
+        # Only the CoM-pendulum laws have virtual inputs (eqs 27–28); for the others the keys are omitted.
+        virtual = controller.telemetry()
         t_s, r_s = (virtual.T_s, virtual.R_s) if virtual is not None else (None, None)
         rec.log(
             topics.COM,

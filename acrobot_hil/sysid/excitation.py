@@ -19,6 +19,7 @@ import numpy as np
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.config.sysid import ExcitationSettings
 from acrobot_hil.control.batch import BatchController
+from acrobot_hil.dynamics.angles import wrap_angle_array, wrap_angle_exact
 from acrobot_hil.dynamics.state import JointState
 
 
@@ -54,7 +55,7 @@ class MultisineExcitation(BatchController):
 
     def torque(self, state: JointState, t: float) -> float:
         s = self.settings
-        theta_a = math.atan2(math.sin(state.theta_a), math.cos(state.theta_a))
+        theta_a = wrap_angle_exact(float(state.theta_a))
         # The spring stiffens past the envelope: the elbow is pushed back before the host envelope would trip.
         over = max(0.0, abs(theta_a) - s.envelope_theta_a)
         spring = -(s.spring * theta_a + s.spring * 10.0 * math.copysign(over, theta_a)) - s.damping * state.omega_a
@@ -63,7 +64,7 @@ class MultisineExcitation(BatchController):
 
     def torque_batch(self, state: JointState, t: float) -> np.ndarray:
         s = self.settings
-        ta = np.arctan2(np.sin(state.theta_a), np.cos(state.theta_a))
+        ta = wrap_angle_array(state.theta_a)
         over = np.maximum(0.0, np.abs(ta) - s.envelope_theta_a)
         spring = -(s.spring * ta + s.spring * 10.0 * np.copysign(over, ta)) - s.damping * np.asarray(state.omega_a)
         return np.asarray(np.clip(self.signal(t) + spring, -self._bound, self._bound), dtype=float)

@@ -1,13 +1,14 @@
 """The Fig. 3 figures of docs/findings.md, recomputed: the literal law's swing, and which laws recover from where.
 
-    .venv/bin/python bench/evidence/fig3_claims.py            # about a minute on one core
+    .venv/bin/python bench/evidence/fig3_claims.py            # about two minutes on a loaded 2-core host
     .venv/bin/python bench/evidence/fig3_claims.py --json
 
 Each case is configs/paper.yaml's offline simulation (RK4 at 0.1 ms, 1 kHz zero-order hold,
-|τ_a| ≤ 500 N·m), the same one ``acrobot-hil sim`` and ``reproduce`` run. Part 1 follows
-``kapitza-literal`` from Fig. 3 (θ_p = 10°, θ_a = −35°, at rest) for 15 s: θ_a's first peak
-(the first local maximum of the true θ_a after the start), θ_a at 1 s, the largest |θ_a|,
-the smallest r_s, the largest |θ_s| and the peak torque over 10 s and 15 s. Part 2 runs each
+|τ_a| ≤ 500 N·m), the same one ``acrobot-hil sim`` and ``reproduce`` run: the realistic twin and the
+Kalman stage by default (``--config`` another file for the perfect twin). Part 1 follows
+``com-pendulum-literal`` (formerly ``kapitza-literal``) from Fig. 3 (θ_p = 10°, θ_a = −35°, at rest)
+for 15 s: θ_a's first peak (the first local maximum of the true θ_a after the start), θ_a at 1 s,
+the largest |θ_a|, the smallest r_s, the largest |θ_s| and the peak torque over 10 s and 15 s. Part 2 runs each
 linear law for 10 s from Fig. 3 and from θ_p = 1°, θ_a = 0, and says whether it converged
 (within 2° and 0.1 rad/s of upright at the end, staying there).
 """
@@ -30,7 +31,7 @@ from acrobot_hil.dynamics import AcrobotModel, com_state
 from acrobot_hil.sim import simulate
 
 REPO = Path(__file__).resolve().parents[2]
-LAWS = ("kapitza-literal", "kapitza", "lqr", "pfl", "lqr-integral")
+LAWS = ("com-pendulum-literal", "com-pendulum", "lqr", "pfl", "lqr-integral")  # kapitza(-literal): old aliases
 STARTS = {"fig3": (10.0, -35.0), "theta_p_1deg": (1.0, 0.0)}
 
 
@@ -44,8 +45,8 @@ def case(base: AcrobotConfig, kind: str, start_deg: tuple[float, float], duratio
 
 
 def literal_swing(base: AcrobotConfig) -> dict[str, Any]:
-    cfg = case(base, "kapitza-literal", STARTS["fig3"], 15.0)
-    res = simulate(cfg, make_controller("kapitza-literal", cfg))
+    cfg = case(base, "com-pendulum-literal", STARTS["fig3"], 15.0)
+    res = simulate(cfg, make_controller("com-pendulum-literal", cfg))
     a = res.arrays()
     t, ta = a["t"], a["theta_a"]
     com = com_state(AcrobotModel.from_params(cfg.plant), a["theta_p"], ta, a["omega_p"], a["omega_a"], xp=np)
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     s = result["literal_fig3"]
     print(
-        f"kapitza-literal from Fig. 3: θ_a first peaks at {s['first_peak_theta_a_deg']:+.1f}° at "
+        f"com-pendulum-literal from Fig. 3: θ_a first peaks at {s['first_peak_theta_a_deg']:+.1f}° at "
         f"{s['first_peak_t_s']:.3f} s (θ_a at 1 s: {s['theta_a_at_1s_deg']:+.1f}°); max |θ_a| "
         f"{s['max_abs_theta_a_deg_10s']:.1f}° in 10 s, {s['max_abs_theta_a_deg_15s']:.1f}° in 15 s; min r_s "
         f"{s['min_r_s_m_10s']:.3f} m in 10 s, {s['min_r_s_m_15s']:.3f} m in 15 s; max |θ_s| "

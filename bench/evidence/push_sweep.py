@@ -3,8 +3,10 @@
     .venv/bin/python bench/evidence/push_sweep.py                                  # mpc, lqr-integral, lqr
     .venv/bin/python bench/evidence/push_sweep.py --controllers mpc --twin perfect --forces 5,10,15
     .venv/bin/python bench/evidence/push_sweep.py --controllers mpc --twin perfect --disturbance none
-    .venv/bin/python bench/evidence/push_sweep.py --controllers mpc --estimator kalman --disturbance-walk 0.1 \\
-        --tracking                                                                 # the MPC on the rig (docs/mpc.md)
+    .venv/bin/python bench/evidence/push_sweep.py --controllers mpc --estimator kalman --accel-noise 0.01 \\
+        --disturbance active --tracking                                            # the MPC on the rig (docs/mpc.md)
+    .venv/bin/python bench/evidence/push_sweep.py --controllers mpc --estimator kalman --accel-noise 0.01 \\
+        --disturbance active --tracking --forces 5 --scale l_p=1.05                # 5 % in l_p (it falls)
     .venv/bin/python bench/evidence/push_sweep.py --controllers mpc --twin perfect --plant twin --forces 5
                                                   # model error and friction alone, exact sensing
 
@@ -64,9 +66,12 @@ def case_config(
     estimator: str | None = None,
     disturbance: str | None = None,
     disturbance_walk: float | None = None,
+    accel_noise: float | None = None,
     tracking: bool | None = None,
     plant: str | None = None,
     theta_p0: float = 0.0,
+    scale: dict[str, float] | None = None,
+    angle_noise_counts: float | None = None,
 ) -> AcrobotConfig:
     """``base`` with the Fig. 4 push scaled to ``force`` N; the keywords override the config where given."""
     data: dict[str, Any] = base.model_dump()
@@ -79,6 +84,10 @@ def case_config(
         data["controller"]["mpc"]["tracking"] = tracking
     if twin is not None:
         data["emulator"]["twin"]["kind"] = twin
+    if scale:  # the realistic twin's parameter errors (factors on the model), before --plant builds from them
+        data["emulator"]["twin"]["scale"].update(scale)
+    if angle_noise_counts is not None:
+        data["emulator"]["sensing"]["angle_noise_counts"] = angle_noise_counts
     if plant == "model":  # the true plant is the model: sensing and motor effects alone (with --twin realistic)
         data["emulator"]["plant"] = base.plant.model_dump()
     elif plant == "twin":  # the realistic twin's plant: model error alone (with --twin perfect)
@@ -87,6 +96,8 @@ def case_config(
         data["estimator"]["kind"] = estimator
     if disturbance_walk is not None:
         data["estimator"]["disturbance_walk"] = disturbance_walk
+    if accel_noise is not None:
+        data["estimator"]["accel_noise"] = accel_noise
     push = TipForce(t_start=0.0, t_end=push_s, fx=force, fy=0.0)
     start = InitialState(theta_p=theta_p0).model_dump()
     data["sim"].update({"initial": start, "disturbances": [push.model_dump()]})
@@ -119,6 +130,21 @@ def _floats(text: str, name: str) -> list[float]:
     return values
 
 
+def _scale(text: str | None) -> dict[str, float]:
+    """``l_p=1.05,m_a=0.95`` → factors of the realistic twin's parameters (emulator.twin.scale)."""
+    out: dict[str, float] = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        name, _, value = item.partition("=")
+        if name.strip() not in ("l_p", "l_a", "m_p", "m_a"):
+            raise SystemExit(f"error: --scale takes l_p, l_a, m_p, m_a, got {name.strip()!r}")
+        out[name.strip()] = _floats(value, "--scale")[0]
+        if not out[name.strip()] > 0:
+            raise SystemExit(f"error: --scale factors must be positive, got {item!r}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--controllers", default="mpc,lqr-integral,lqr")
@@ -130,8 +156,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--twin", choices=("realistic", "perfect"), default=None, help="true plant (default: config's)")
     ap.add_argument("--estimator", choices=("none", "kalman"), default=None, help="estimator.kind (default: config's)")
     ap.add_argument("--disturbance-walk", type=float, default=None, help="estimator.disturbance_walk (N·m/√s)")
+    ap.add_argument("--accel-noise", type=float, default=None, help="estimator.accel_noise (rad/s² per √Hz)")
     ap.add_argument(
-        "--disturbance", choices=("auto", "observer", "none"), default=None, help="controller.mpc.disturbance"
+        "--disturbance", choices=("auto", "active", "observer", "none"), default=None, help="controller.mpc.disturbance"
     )
     ap.add_argument("--tracking", action="store_true", default=None, help="controller.mpc.tracking: true")
     ap.add_argument(
@@ -141,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
         help="set emulator.plant: the model itself, or the realistic twin's plant (to separate model error from "
         "sensing: --twin picks the sensing and motor)",
     )
+    ap.add_argument("--scale", default=None, help="realistic twin's parameter factors, e.g. l_p=1.05,m_a=0.95")
+    ap.add_argument(
+        "--angle-noise-counts", type=float, default=None, help="emulator.sensing.angle_noise_counts (std, counts)"
+    )
     args = ap.parse_args(argv)
     kinds = [k.strip() for k in args.controllers.split(",") if k.strip()]
     unknown = [k for k in kinds if k not in CONTROLLER_KINDS]
@@ -149,9 +180,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         forces = _floats(args.forces, "--forces")
+        scale = _scale(args.scale)
+        if args.angle_noise_counts is not None and not (
+            math.isfinite(args.angle_noise_counts) and args.angle_noise_counts >= 0
+        ):
+            raise SystemExit(f"error: --angle-noise-counts must be a finite number >= 0, got {args.angle_noise_counts}")
         if not (math.isfinite(args.theta_p0) and abs(args.theta_p0) < math.pi):
             raise SystemExit(f"error: --theta-p0 must be a finite angle in (−π, π) rad, got {args.theta_p0}")
-        for name in ("push_s", "torque_limit", "disturbance_walk"):
+        for name in ("push_s", "torque_limit", "disturbance_walk", "accel_noise"):
             v = getattr(args, name)
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise SystemExit(f"error: --{name.replace('_', '-')} must be a positive number, got {v}")
@@ -170,9 +206,12 @@ def main(argv: list[str] | None = None) -> int:
                     estimator=args.estimator,
                     disturbance=args.disturbance,
                     disturbance_walk=args.disturbance_walk,
+                    accel_noise=args.accel_noise,
                     tracking=args.tracking,
                     plant=args.plant,
                     theta_p0=args.theta_p0,
+                    scale=scale,
+                    angle_noise_counts=args.angle_noise_counts,
                 ),
             )
             for kind in kinds
@@ -190,8 +229,14 @@ def main(argv: list[str] | None = None) -> int:
         f"|τ_a| <= {args.torque_limit:g} N·m; "
         f"twin {first.emulator.twin.kind}"
         + (f" (emulator.plant: {args.plant})" if args.plant else "")
+        + (f", scale {first.emulator.twin.scale.model_dump()}" if scale else "")
+        + (f", angle noise {args.angle_noise_counts:g} counts" if args.angle_noise_counts else "")
         + f", estimator {first.estimator.kind}"
-        + (f" (disturbance_walk {first.estimator.disturbance_walk:g})" if first.estimator.kind != "none" else "")
+        + (
+            f" (disturbance_walk {first.estimator.disturbance_walk:g}, accel_noise {first.estimator.accel_noise:g})"
+            if first.estimator.kind != "none"
+            else ""
+        )
         + f"; mpc disturbance {first.controller.mpc.disturbance}, tracking {first.controller.mpc.tracking}"
     )
     print("| " + " | ".join(COLUMNS) + " |")

@@ -11,9 +11,10 @@ from typer.testing import CliRunner
 from acrobot_hil.bus import open_transport
 from acrobot_hil.cli.app import app
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import load_config
 from acrobot_hil.recorder import topics
-from acrobot_hil.runtime.service import EXIT_OK, EXIT_SAFETY, RunOptions, builtin_emulator, run_service
+from acrobot_hil.runtime.service import EXIT_OK, EXIT_SAFETY, RunOptions, run_service
 
 REPO = Path(__file__).resolve().parents[2]
 NAME = "EMCY frames"

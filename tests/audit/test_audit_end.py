@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 
 from acrobot_hil.cli.app import app
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import load_config
 from acrobot_hil.runtime.service import EXIT_SAFETY, RunOptions, run_service
 
@@ -29,7 +30,9 @@ def _run(path: Path, calm: bool = True, **sections: dict[str, Any]) -> int:
     for key, value in sections.items():
         overrides[key] = {**overrides.get(key, {}), **value}
     cfg = with_overrides(load_config(REPO / "configs" / "paper.yaml"), overrides)
-    return run_service(cfg, RunOptions(out=path, show_status=False), echo=lambda _line: None).exit_code
+    return run_service(
+        cfg, RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator), echo=lambda _line: None
+    ).exit_code
 
 
 def _checks(path: Path) -> tuple[int, dict[str, dict[str, str]]]:

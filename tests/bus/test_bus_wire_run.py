@@ -11,6 +11,7 @@ from acrobot_hil.bus.cycle import layout_bound, layout_worst_case, of_frames
 from acrobot_hil.bus.wire import frame_bits
 from acrobot_hil.cia import sync_message
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig, load_config
 from acrobot_hil.config.bus import BusConfig
 from acrobot_hil.recorder import topics
@@ -36,7 +37,9 @@ def config(wire_time: bool = True, duration: float = 0.3) -> AcrobotConfig:
 
 
 def run(cfg: AcrobotConfig, path: Path) -> tuple[RunOutcome, Logs]:
-    out = run_service(cfg, RunOptions(out=path, show_status=False), echo=lambda _line: None)
+    out = run_service(
+        cfg, RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator), echo=lambda _line: None
+    )
     logs: Logs = {}
     for topic, t_ns, msg in read_log(path):
         logs.setdefault(topic, []).append((t_ns, msg))

@@ -7,12 +7,15 @@ from pathlib import Path
 import pytest
 from capture_helpers import paper_config
 
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.runtime.service import RunOptions, run_service
 
 
 def _run(cfg: AcrobotConfig, path: Path) -> int:
-    out = run_service(cfg, RunOptions(out=path, show_status=False), echo=lambda _line: None)
+    out = run_service(
+        cfg, RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator), echo=lambda _line: None
+    )
     assert path.is_file(), out.message
     return out.exit_code
 

@@ -25,6 +25,8 @@ from acrobot_hil.cia import (
 )
 from acrobot_hil.config.models import AcrobotConfig
 from firmware_sim import Emulator
+from firmware_sim.clock import WallClock
+from firmware_sim.ticks import TickIntegrator
 
 _ids = itertools.count()
 
@@ -144,6 +146,12 @@ class Rig:
             self.rpdo(CONTROLWORD[cmd])
             frames = self.sync()
         return frames
+
+
+def wall_ticks(emu: Emulator) -> TickIntegrator:
+    """The wall clock's tick grid (a wall-mode emulator only)."""
+    assert isinstance(emu.plant_clock, WallClock)
+    return emu.plant_clock.ticks
 
 
 def by_id(frames: list[can.Message], can_id: int) -> list[can.Message]:

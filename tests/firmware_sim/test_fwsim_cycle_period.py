@@ -11,7 +11,7 @@ import time
 
 import can
 import pytest
-from fwsim_rig import DRIVE, ENCODER, RPDO1_FMT, Rig, make_config
+from fwsim_rig import DRIVE, ENCODER, RPDO1_FMT, Rig, make_config, wall_ticks
 
 from acrobot_hil.bus import CanTransport
 from acrobot_hil.cia import NmtCommand, SdoClient, SdoError, State, nmt_message, sync_message
@@ -75,7 +75,7 @@ def test_wall_look_ahead_is_bounded_whatever_the_period() -> None:
         rig.emu.drive.store.set(0x1006, 0, 10_000_000)  # 10 s
         rig.rpdo(0x0F, 100)
         rig.sync()  # the rig then runs idle work until nothing is left to compute
-        ticks = rig.emu._ticks
+        ticks = wall_ticks(rig.emu)
         ahead = ticks.frontier - ticks.head.n
         # 100 ms to the (capped) nominal next SYNC + 2 leads of 10 ms, in 1e-4 s ticks, plus a tick or two.
         assert 0 < ahead <= round((0.1 + 2 * 0.01) / rig.emu.plant.step) + 2

@@ -96,7 +96,7 @@ def test_stop_answering_sync() -> None:
         answered = [bool(by_id(frames, 0x180 + DRIVE)) for frames in cycles]
         assert answered == [True] * 10 + [False] * 2
         assert rig.emu.faults.counters.syncs_ignored == 2
-        assert rig.emu.truth is not None and rig.emu.truth.sync == 10
+        assert rig.emu.truth is not None and rig.emu.truth.sync_count == 10
     finally:
         rig.close()
 

@@ -45,7 +45,7 @@ def test_lockstep_trajectory_matches_offline_reference() -> None:
                 abs(a - b) for a, b in zip((truth.theta_p, truth.theta_a, truth.omega_p, truth.omega_a), s, strict=True)
             )
             max_err = max(max_err, err)
-            assert truth.tau_applied == tau_prev
+            assert truth.tau == tau_prev
             _sw, pos, torque = TPDO1_FMT.unpack(bytes(by_id(frames, 0x180 + DRIVE)[0].data))
             vel, _ = TPDO2_FMT.unpack(bytes(by_id(frames, 0x280 + DRIVE)[0].data))
             enc_pos, enc_speed = ENC_FMT.unpack(bytes(by_id(frames, 0x180 + ENCODER)[0].data))
@@ -56,8 +56,9 @@ def test_lockstep_trajectory_matches_offline_reference() -> None:
             assert torque == sc.torque_to_permille(tau_prev)
             tf = decode_truth({f.arbitration_id: bytes(f.data) for f in frames if 0x7A0 <= f.arbitration_id <= 0x7A2})
             assert tf is not None
-            assert all(abs(a - b) <= 1e-6 * max(1.0, abs(b)) for a, b in zip(tf[:4], s, strict=True))
-            assert tf[5] == truth.sync
+            decoded = (tf.theta_p, tf.theta_a, tf.omega_p, tf.omega_a)
+            assert all(abs(a - b) <= 1e-6 * max(1.0, abs(b)) for a, b in zip(decoded, s, strict=True))
+            assert tf.sync_count == truth.sync_count and tf.t is None  # the frames do not carry plant time
             tau_prev = sc.permille_to_torque(raw)
         assert max_err < 1e-12
         assert abs(s.theta_p - 0.1) > 0.05  # the run went somewhere: the comparison is not vacuous

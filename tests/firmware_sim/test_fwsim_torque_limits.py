@@ -98,7 +98,7 @@ def test_tiny_current_limit_delivers_little_and_0x6077_says_so(clock: str) -> No
         samples = _run(rig, 5)
         sw, _, torque_actual = samples[-1]
         assert torque_actual == 50
-        assert rig.emu.truth is not None and rig.emu.truth.tau_applied == pytest.approx(5.0)
+        assert rig.emu.truth is not None and rig.emu.truth.tau == pytest.approx(5.0)
         assert rig.emu.drive.demand == pytest.approx(40.0)  # the drive does demand what was commanded
         assert sw & SW.INTERNAL_LIMIT
     finally:
@@ -112,7 +112,7 @@ def test_zero_max_torque_delivers_nothing_and_0x6077_says_so() -> None:
         rig.enable()
         samples = _run(rig, 4)
         assert [s[2] for s in samples] == [0, 0, 0, 0]
-        assert rig.emu.truth is not None and rig.emu.truth.tau_applied == 0.0
+        assert rig.emu.truth is not None and rig.emu.truth.tau == 0.0
         assert samples[-1][0] & SW.INTERNAL_LIMIT
     finally:
         rig.close()
@@ -135,7 +135,7 @@ def test_wild_torque_actual_injected_at_its_time(clock: str) -> None:
             got = tpdo1(rig.sync())
             assert got is not None and rig.emu.truth is not None
             reported.append(got[2])
-            applied.append(rig.emu.truth.tau_applied)
+            applied.append(rig.emu.truth.tau)
             times.append(rig.emu.plant.t)
             rig.advance(rig.cfg.bus.cycle_period)
         first = next(i for i, t in enumerate(times) if t >= 0.005 - 1e-9)

@@ -280,7 +280,7 @@ def test_current_loop_lag_in_0x6077_and_ripple_in_the_truth() -> None:
     finally:
         rig.close()
     assert torques[:3] == [0, 397, 400]  # latched at the next SYNC, then the lag, then settled
-    ripple = [t.tau_applied / 40.0 - 1.0 for t in truths[3:]]
+    ripple = [t.tau / 40.0 - 1.0 for t in truths[3:]]
     # θ_a at the last sub-step's start is within |ω_a|·0.1 ms of the sampled one.
     for r, t in zip(ripple, truths[3:], strict=True):
         assert abs(r - 0.01 * math.sin(60 * t.theta_a)) < 1e-4 * (1.0 + abs(t.omega_a))

@@ -12,7 +12,7 @@ import math
 import random
 
 import pytest
-from fwsim_rig import ENC_FMT, ENCODER, Rig, by_id, make_config
+from fwsim_rig import ENC_FMT, ENCODER, Rig, by_id, make_config, wall_ticks
 
 from acrobot_hil.cia import Scaling, sync_message
 from acrobot_hil.config.models import AcrobotConfig
@@ -97,11 +97,11 @@ def test_wall_sync_samples_the_plant_at_its_arrival_time() -> None:
             late_in_handler += rig.emu.counters.sync_substeps > before
             s_ref, i_ref = ref.change_at(arrival, sc.permille_to_torque(raw))
             truth = rig.emu.truth
-            assert truth is not None
+            assert truth is not None and truth.t is not None  # the emulator's own samples carry plant time
             got = (truth.theta_p, truth.theta_a, truth.omega_p, truth.omega_a)
             assert _close(got, tuple(s_ref)), f"cycle {k}: {got} != {tuple(s_ref)}"
             assert -1e-9 <= arrival - ref.wall0 - truth.t < h  # the sample is at most one sub-step old
-            assert abs(truth.tau_applied - ref.kt * i_ref) < 1e-12
+            assert abs(truth.tau - ref.kt * i_ref) < 1e-12
             enc_pos, enc_speed = ENC_FMT.unpack(bytes(by_id(frames, 0x180 + ENCODER)[0].data))
             assert enc_pos == sc.rad_to_encoder_counts(s_ref.theta_p)
             assert enc_speed == sc.rad_s_to_encoder_speed(s_ref.omega_p)
@@ -125,14 +125,14 @@ def test_sync_reply_does_not_integrate_the_period_when_idle_time_ran_ahead() -> 
             arrival += period * (1.0 + jitter)
             rig.clock.t = arrival
             rig.pump()  # idle time before the SYNC: the ticks up to it and past it are computed
-            assert emu._ticks.frontier > emu._ticks.tick_at(arrival)
+            assert wall_ticks(emu).frontier > wall_ticks(emu).tick_at(arrival)
             before = emu.plant.substeps
             emu.process_frame(sync_message())  # the SYNC handler alone, no idle work after it
             assert emu.plant.substeps == before, f"cycle {k}: RK4 inside the SYNC handler"
             rig.pump()
         assert emu.counters.sync_substeps == 0
         # Control: with no idle time since the last SYNC, the handler integrates the whole gap itself.
-        ticks = emu._ticks
+        ticks = wall_ticks(emu)
         arrival += period
         rig.clock.t = arrival
         emu.process_frame(sync_message())  # no pump after it: nothing computed ahead past tick j+1
@@ -178,7 +178,7 @@ def test_sdo_disable_between_syncs_acts_from_the_next_tick(last_raw: int) -> Non
             truth = rig.emu.truth
             assert truth is not None
             assert _close((truth.theta_p, truth.theta_a, truth.omega_p, truth.omega_a), tuple(s_ref))
-            assert truth.tau_applied == 0.0 == i_ref
+            assert truth.tau == 0.0 == i_ref
         # Had the cut acted at the SYNC instead, the state would differ from the reference by far more.
         assert abs(ref.s.omega_a) > 1e-3
     finally:
@@ -199,8 +199,8 @@ def _run_schedule(idle: bool) -> tuple[list[tuple[float, ...]], int, int]:
             rig.clock.t = arrival
             rig.sync()
             t = rig.emu.truth
-            assert t is not None
-            out.append((t.t, t.theta_p, t.theta_a, t.omega_p, t.omega_a, t.tau_applied))
+            assert t is not None and t.t is not None
+            out.append((t.t, t.theta_p, t.theta_a, t.omega_p, t.omega_a, t.tau))
         return out, rig.emu.counters.sync_substeps, rig.emu.plant.substeps
     finally:
         rig.close()

@@ -49,7 +49,7 @@ def test_rpdo_timeout_fires_after_configured_cycles_and_ramps_torque(option: int
             frames = rig.sync()  # controller silent: no RPDO
             codes = emcy_codes(frames)
             assert (EmcyCode.RPDO_TIMEOUT in codes) == (k == n), f"EMCY at missed cycle {k}"
-            applied.append(rig.emu.truth.tau_applied if rig.emu.truth else None)
+            applied.append(rig.emu.truth.tau if rig.emu.truth else None)
         # truth τ at SYNC j is the demand set at SYNC j-1; the timeout is detected at SYNC n.
         assert applied[:n] == pytest.approx([tau0] * n)
         after = applied[n:]
@@ -162,12 +162,81 @@ def test_controller_heartbeat_loss(clock: str) -> None:
         rig.close()
 
 
-def test_heartbeat_monitoring_starts_with_the_first_heartbeat(rig: Rig) -> None:
-    rig.enable()
-    rig.advance(5.0 * 0.01, steps=5)
-    assert EmcyCode.HEARTBEAT not in emcy_codes(rig.take())
-    rig.send(heartbeat_message(1, NmtState.OPERATIONAL))
-    rig.advance(0.29)
-    assert EmcyCode.HEARTBEAT not in emcy_codes(rig.take())
-    rig.advance(0.02)
-    assert EmcyCode.HEARTBEAT in emcy_codes(rig.take(), DRIVE)
+@pytest.mark.parametrize("clock", ["lockstep", "wall"])
+def test_heartbeat_monitoring_starts_with_the_first_heartbeat(clock: str) -> None:
+    rig = Rig(make_config(emulator={"clock": clock}))  # default consumer timeout 300 ms
+    try:
+        rig.enable()
+
+        def run_ms(ms: int) -> list[int]:  # wall and SYNC time advance together, one SYNC per ms
+            codes: list[int] = []
+            for _ in range(ms):
+                rig.advance(0.001)
+                codes += emcy_codes(rig.take() + _run_enabled(rig, 1))
+            return codes
+
+        assert EmcyCode.HEARTBEAT not in run_ms(50)
+        assert rig.emu.drive.watchdog_events == []  # not armed since boot either (an EMCY then would be lost)
+        rig.send(heartbeat_message(1, NmtState.OPERATIONAL))
+        assert EmcyCode.HEARTBEAT not in run_ms(290)
+        assert EmcyCode.HEARTBEAT in run_ms(20)
+    finally:
+        rig.close()
+
+
+def _lockstep_on_a_host(wall_per_cycle: float, hb_every: int, beats: int) -> tuple[int, int | None]:
+    """A lockstep run with a 100 ms heartbeat consumer on a host that takes ``wall_per_cycle`` s per 1 ms
+    cycle; the controller beats every ``hb_every`` cycles, ``beats`` times, then goes silent while SYNC and
+    RPDOs go on. (cycle of the last heartbeat, cycle at which EMCY 0x8130 came or None)."""
+    cfg = make_config(bus={"heartbeat_consumer_ms": 100, "rpdo_timeout_cycles": 10}, emulator={"clock": "lockstep"})
+    rig = Rig(cfg)
+    try:
+        rig.enable()
+        last = 0
+        for cycle in range(hb_every * beats + 2000):
+            if cycle % hb_every == 0 and cycle // hb_every < beats:
+                rig.send(heartbeat_message(1, NmtState.OPERATIONAL))
+                last = cycle
+            rig.advance(wall_per_cycle)
+            codes = emcy_codes(rig.take() + _run_enabled(rig, 1))
+            assert EmcyCode.RPDO_TIMEOUT not in codes and EmcyCode.SYNC_CONTROLLER not in codes
+            if EmcyCode.HEARTBEAT in codes:
+                return last, cycle
+        return last, None
+    finally:
+        rig.close()
+
+
+def test_lockstep_heartbeat_on_time_in_plant_time_does_not_trip_on_a_slow_host() -> None:
+    # Host 5x slower than real time: beats every 25 cycles are 125 ms of wall time apart (past the 100 ms
+    # timeout, which tripped EMCY 0x8130 when the consumer ran on the wall clock) but 25 ms of SYNC time.
+    last, tripped = _lockstep_on_a_host(wall_per_cycle=0.005, hb_every=25, beats=40)
+    assert last == 25 * 39
+    # Silent: found at the first SYNC past 100 ms of SYNC time (the wall time was long past it).
+    assert tripped is not None and tripped - last == 100
+
+
+def test_lockstep_heartbeat_on_time_in_wall_time_does_not_trip_on_a_fast_host() -> None:
+    # Host 5x faster: the controller beats on the wall clock, every 50 ms of wall time = 250 SYNCs; SYNC time
+    # alone would call that 250 ms late.
+    last, tripped = _lockstep_on_a_host(wall_per_cycle=0.0002, hb_every=250, beats=8)
+    assert last == 250 * 7
+    # Silent: found once 100 ms of wall time have passed too (500 cycles, give or take the float sum).
+    assert tripped is not None and 499 <= tripped - last <= 501
+
+
+def test_lockstep_without_sync_is_the_sync_loss_watchdogs_business() -> None:
+    """No SYNC at all: SYNC time stands still, so the heartbeat watchdog cannot call a beat late; the
+    wall-clock SYNC-loss fallback (``lockstep_sync_timeout_s``) cuts the torque instead."""
+    rig = Rig(make_config(bus={"heartbeat_consumer_ms": 100}, emulator={"lockstep_sync_timeout_s": 0.5}))
+    try:
+        rig.enable()
+        rig.send(heartbeat_message(1, NmtState.OPERATIONAL))
+        _run_enabled(rig, 3)
+        rig.advance(0.45, steps=45)
+        assert emcy_codes(rig.take()) == []
+        rig.advance(0.1, steps=10)
+        assert EmcyCode.SYNC_CONTROLLER in emcy_codes(rig.take(), DRIVE)
+        assert rig.emu.drive.state is State.FAULT and rig.emu.motor.torque == 0.0
+    finally:
+        rig.close()

@@ -27,9 +27,11 @@ import pytest
 from mcap.reader import make_reader
 
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig, load_config
 from acrobot_hil.live import LiveAddress, LiveServer, parse_address
 from acrobot_hil.recorder import topics
+from acrobot_hil.recorder.reader import scan
 from acrobot_hil.runtime.service import RunOptions, RunOutcome, run_service
 from acrobot_hil.runtime.signals import StopRequest
 
@@ -64,7 +66,13 @@ class RunInThread:
         self.cfg = cfg
         self.lines: queue.Queue[str] = queue.Queue()
         self.stop = StopRequest()
-        self.opts = RunOptions(out=path, show_status=False, stop=self.stop, live=LiveAddress("127.0.0.1", 0))
+        self.opts = RunOptions(
+            out=path,
+            show_status=False,
+            stop=self.stop,
+            live=LiveAddress("127.0.0.1", 0),
+            emulator_factory=builtin_emulator,
+        )
         self.outcome: RunOutcome | None = None
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -101,10 +109,10 @@ def _recv_json(ws: Any, op: str, deadline: float) -> dict[str, Any]:
                 return dict(obj)
 
 
-def _log_messages(path: Path) -> tuple[dict[str, tuple[str, bytes]], dict[tuple[str, int], bytes]]:
+def _log_messages(path: Path) -> tuple[dict[str, tuple[str, bytes]], dict[tuple[str, int], list[bytes]]]:
     """The log's channels (topic → schema name, schema bytes) and its messages by (topic, log time)."""
     channels: dict[str, tuple[str, bytes]] = {}
-    by_time: dict[tuple[str, int], bytes] = {}
+    by_time: dict[tuple[str, int], list[bytes]] = {}
     with path.open("rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -114,7 +122,7 @@ def _log_messages(path: Path) -> tuple[dict[str, tuple[str, bytes]], dict[tuple[
             assert schema.encoding == "jsonschema" and ch.message_encoding == "json"
             channels[ch.topic] = (schema.name, schema.data)
         for _schema, ch, message in reader.iter_messages():
-            by_time[(ch.topic, message.log_time)] = message.data
+            by_time.setdefault((ch.topic, message.log_time), []).append(message.data)
     return channels, by_time
 
 
@@ -136,11 +144,13 @@ def test_live_view_serves_the_logged_topics_to_a_websocket_client(tmp_path: Path
                 for c in _recv_json(ws, "advertise", deadline)["channels"]:
                     advertised[c["id"]] = c
             by_topic = {c["topic"]: c for c in advertised.values()}
-            wanted = {1: topics.STATE, 2: topics.LOOP_TIMING, 3: topics.COM}
+            # /recorder/stats too: advertised because every log declares it, so it must be served.
+            wanted = {1: topics.STATE, 2: topics.LOOP_TIMING, 3: topics.COM, 4: topics.RECORDER_STATS}
             subs = [{"id": sid, "channelId": by_topic[t]["id"]} for sid, t in wanted.items()]
             ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
             counts = dict.fromkeys(wanted, 0)
-            while min(counts.values()) < 50:
+            # The writer sends /recorder/stats about twice a second, the loop's topics every cycle.
+            while min(counts[sid] for sid in (1, 2, 3)) < 50 or counts[4] < 2:
                 frame = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
                 if isinstance(frame, str):
                     continue
@@ -154,9 +164,12 @@ def test_live_view_serves_the_logged_topics_to_a_websocket_client(tmp_path: Path
         outcome = run.finish()
     assert outcome.exit_code == 0, outcome.message
     assert outcome.live is not None and outcome.live.published >= len(received)
-    assert outcome.recorder is not None and outcome.live.queued == outcome.recorder.written
-
     channels, logged = _log_messages(path)
+    stats_logged = sum(len(v) for (topic, _), v in logged.items() if topic == topics.RECORDER_STATS)
+    # The view is offered every record the log got: the ring's (the recorder's `written`) and the writer's own
+    # /recorder/stats messages.
+    assert outcome.recorder is not None and stats_logged >= 2
+    assert outcome.live.queued == outcome.recorder.written + stats_logged
     # Every channel of the log is advertised, with the log's schema name, encoding and bytes; nothing else is.
     assert set(by_topic) == set(channels)
     for topic, c in by_topic.items():
@@ -168,7 +181,7 @@ def test_live_view_serves_the_logged_topics_to_a_websocket_client(tmp_path: Path
     # Each live message is the logged one at the same log time, byte for byte, and decodes to real values.
     states = 0
     for topic, log_time, payload in received:
-        assert logged.get((topic, log_time)) == payload, (topic, log_time)
+        assert payload in logged.get((topic, log_time), []), (topic, log_time)
         msg = json.loads(payload)
         if topic == topics.STATE and "theta_p" in msg:
             states += 1
@@ -191,10 +204,14 @@ from pathlib import Path
 from acrobot_hil.cli.common import with_overrides
 from acrobot_hil.config import load_config
 from acrobot_hil.live import LiveAddress
+from acrobot_hil.cli.emulator import builtin_emulator
+from acrobot_hil.recorder.reader import scan
 from acrobot_hil.runtime.service import RunOptions, run_service
 cfg = with_overrides(load_config(Path(sys.argv[1]) / "configs" / "paper.yaml"), json.loads(sys.argv[3]))
 lines = []
-opts = RunOptions(out=Path(sys.argv[2]), show_status=False, live=LiveAddress("127.0.0.1", 0))
+opts = RunOptions(
+    out=Path(sys.argv[2]), show_status=False, live=LiveAddress("127.0.0.1", 0), emulator_factory=builtin_emulator
+)
 out = run_service(cfg, opts, echo=lines.append)
 print(json.dumps({
     "exit": out.exit_code,
@@ -203,6 +220,7 @@ print(json.dumps({
     "live_line": [l for l in lines if l.startswith("live: ")],
     "live_queued": out.live.queued if out.live else None,
     "written": out.recorder.written if out.recorder else None,
+    "stats_logged": scan(Path(sys.argv[2])).topics["/recorder/stats"].count,
 }))
 """
 
@@ -223,8 +241,10 @@ def test_the_control_process_never_loads_the_sdk(tmp_path: Path) -> None:
     assert got["live_line"] and got["live_line"][0].startswith("live: ws://127.0.0.1:")
     assert got["sdk_modules"] == [], got["sdk_modules"]
     assert got["threads"] == ["MainThread"], got["threads"]  # after the run: nothing of the view left behind
-    # Every record the log got was offered to the view (in the writer process), none went missing on the way.
-    assert got["written"] > 0 and got["live_queued"] == got["written"]
+    # Every record the log got was offered to the view (in the writer process), none went missing on the way:
+    # the ring's and the writer's own /recorder/stats messages (at least the one it writes at close).
+    assert got["written"] > 0 and got["stats_logged"] >= 1
+    assert got["live_queued"] == got["written"] + got["stats_logged"]
 
 
 def test_a_client_that_stops_reading_costs_the_log_nothing(tmp_path: Path) -> None:
@@ -268,7 +288,8 @@ def test_a_client_that_stops_reading_costs_the_log_nothing(tmp_path: Path) -> No
     assert rec is not None and live is not None
     assert rec.error is None, rec.error  # the writer finished the file: the view never held it
     assert rec.written == rec.queued and rec.written > 10 * 4000  # 4 s at 1 kHz, ~11 records a cycle
-    assert live.queued == rec.written and live.published > 0  # it was subscribed, and it was fed
+    stats_logged = scan(path).topics[topics.RECORDER_STATS].count  # the writer's own, offered to the view too
+    assert live.queued == rec.written + stats_logged and live.published > 0  # it was subscribed, and it was fed
     assert live.encode_errors == 0
 
 

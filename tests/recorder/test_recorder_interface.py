@@ -9,7 +9,7 @@ import pytest
 
 from acrobot_hil.recorder import Recorder, RecorderStats
 from acrobot_hil.recorder.procwriter import ProcessRecorder
-from acrobot_hil.recorder.writer import ThreadRecorder
+from acrobot_hil.recorder.threadwriter import ThreadRecorder
 
 
 def test_both_backends_implement_the_whole_interface() -> None:

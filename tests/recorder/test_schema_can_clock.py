@@ -17,6 +17,7 @@ import pytest
 from conftest import raw_messages
 
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import load_config
 from acrobot_hil.recorder import topics
 from acrobot_hil.runtime.service import RunOptions, run_service
@@ -36,7 +37,9 @@ def test_sent_and_received_frames_share_one_bus_clock(tmp_path: Path) -> None:
     )
     path = tmp_path / "run.mcap"
     before = time.time()
-    out = run_service(cfg, RunOptions(out=path, show_status=False), echo=lambda _line: None)
+    out = run_service(
+        cfg, RunOptions(out=path, show_status=False, emulator_factory=builtin_emulator), echo=lambda _line: None
+    )
     after = time.time()
     assert out.exit_code == 0, out.message
     frames: list[dict[str, Any]] = [m for _, _, m in raw_messages(path, [topics.CAN_FRAMES])]

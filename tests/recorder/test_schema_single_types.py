@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import make_controller
-from acrobot_hil.recorder import Recorder, RunMetadata, columns, topics
+from acrobot_hil.recorder import Recorder, RunMetadata, columns, payloads, topics
 from acrobot_hil.safety.events import EVENT_KINDS
 from acrobot_hil.sim.record import SimRecorderTap
 from acrobot_hil.sim.run import run_logged_sim
@@ -124,7 +124,7 @@ def test_columns_read_omitted_fields_as_nan_on_the_fast_path(tmp_path: Path, mon
     def general_path(*_args: Any) -> None:
         raise AssertionError("took the general JSON path")
 
-    monkeypatch.setattr(columns, "_bulk_json", general_path)  # the bulk regex path must cover these payloads
+    monkeypatch.setattr(payloads, "_bulk_json", general_path)  # the bulk regex path must cover these payloads
     cols, info = columns.read_columns(path, {topics.COM: ["theta_s", "r_dot", "T_s"]}, workers=1)
     com = cols[topics.COM]
     assert com["theta_s"].tolist() == [1e-3 * i for i in range(500)]

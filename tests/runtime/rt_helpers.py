@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 from acrobot_hil.cli.common import with_overrides
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig, load_config
 from acrobot_hil.recorder.reader import read_log
 from acrobot_hil.runtime.service import RunOptions, RunOutcome, run_service
@@ -18,14 +19,14 @@ CALM_BUS = {"heartbeat_consumer_ms": 3000}
 CALM_EMU = {"lockstep_sync_timeout_s": 3.0}
 
 
-# The bit-for-bit bus references (rt_bus_model, test_disturbance, test_mpc_service) model the
-# perfect twin seen through the encoders, with the measurement handed to the law as is: the
-# realistic twin (docs/twin.md) and the Kalman stage are effects they deliberately leave out.
+# The perfect twin with the measurement handed to the law as is: the exact-model case. The bus reference
+# (rt_bus_model, on the closed-loop core) models it and the default realistic twin with its Kalman stage
+# alike; the MPC's bus test (test_mpc_service) and the 500 Hz test use this one.
 PERFECT: dict[str, Any] = {"emulator": {"twin": {"kind": "perfect"}}, "estimator": {"kind": "none"}}
 
 
 def perfect_paper_config(calm: bool = True, **sections: Any) -> AcrobotConfig:
-    """``paper_config`` on the perfect twin with no estimator: what the bus reference models."""
+    """``paper_config`` on the perfect twin with no estimator."""
     merged: dict[str, Any] = {k: dict(v) for k, v in PERFECT.items()}
     for key, value in sections.items():
         merged[key] = {**merged.get(key, {}), **value}
@@ -55,5 +56,6 @@ def read_all(path: Path) -> Logs:
 
 
 def run(cfg: AcrobotConfig, path: Path, **opts: Any) -> tuple[RunOutcome, Logs]:
+    opts.setdefault("emulator_factory", builtin_emulator)  # no bus named: the built-in emulator
     out = run_service(cfg, RunOptions(out=path, show_status=False, **opts), echo=lambda _line: None)
     return out, (read_all(path) if path.exists() else {})

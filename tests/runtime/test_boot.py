@@ -12,10 +12,10 @@ from rt_helpers import REPO, paper_config, run
 
 from acrobot_hil.bus import Transport
 from acrobot_hil.cia import NmtState, Obj, SdoAbortCode, State
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.runtime.boot import BOOT_EXIT_CODE, configuration
 from acrobot_hil.runtime.layout import BusLayout
-from acrobot_hil.runtime.service import builtin_emulator
 from firmware_sim.emulator import Emulator
 from firmware_sim.store import SdoRefusedError
 

@@ -19,13 +19,14 @@ from test_boot import Capture
 from acrobot_hil.bus import open_transport
 from acrobot_hil.cia import Obj, State, decode_emcy, sync_message
 from acrobot_hil.cia.nmt import NmtCommand, NmtRequest, decode_nmt
+from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import registry
 from acrobot_hil.control.base import Controller
 from acrobot_hil.dynamics import JointState
 from acrobot_hil.runtime.boot import Booter
 from acrobot_hil.runtime.layout import BusLayout
-from acrobot_hil.runtime.service import EXIT_EXCEPTION, EXIT_OK, EXIT_SAFETY, builtin_emulator
+from acrobot_hil.runtime.service import EXIT_EXCEPTION, EXIT_OK, EXIT_SAFETY
 from firmware_sim.emulator import Emulator
 
 

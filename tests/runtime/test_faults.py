@@ -102,8 +102,9 @@ def test_delayed_tpdos_are_counted_late_in_wall_clock(tmp_path: Path) -> None:
     # so a host that a busy machine slows down cannot turn the run into an envelope stop.
     hanging = {"theta_p": math.pi, "theta_a": 0.0, "omega_p": 0.0, "omega_a": 0.0}
     cfg = paper_config(
-        # Generous drive watchdogs: this shared test machine stalls for tens of ms at times.
-        bus={"sync_timeout_cycles": 2000, "rpdo_timeout_cycles": 2000},
+        # Generous drive watchdogs and heartbeat consumers: this shared test machine stalls for tens of ms, at
+        # load 12+ for hundreds (the drive's consumer of the controller's heartbeat then tripped EMCY 0x8130).
+        bus={"sync_timeout_cycles": 2000, "rpdo_timeout_cycles": 2000, "heartbeat_consumer_ms": 5000},
         controller={"kind": "none"},
         limits={"posture": "hanging"},
         emulator={

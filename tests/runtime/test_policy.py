@@ -166,3 +166,30 @@ def test_torque_tracking_trips_on_a_drive_that_does_not_deliver() -> None:
             break
     assert log.trip is not None and log.trip.kind == "torque_tracking", log.events
     assert 50 <= log.trip.cycle <= 60  # the 50 ms hold plus the configured lag, at 1 kHz (54 today)
+
+
+class Deferring(Fixed):
+    """A law with work deferred until the RPDO is out (as the Kalman stage's prediction): records the order."""
+
+    def __init__(self, tau: float) -> None:
+        super().__init__(tau)
+        self.calls: list[str] = []
+
+    def torque(self, state: JointState, t: float) -> float:
+        self.calls.append("torque")
+        return super().torque(state, t)
+
+    def after_command(self) -> None:
+        self.calls.append("after_command")
+
+
+def test_the_laws_deferred_work_runs_after_the_rpdo_not_in_step() -> None:
+    cfg = AcrobotConfig.model_validate({"runtime": {"duration": 1.0}})
+    law = Deferring(1.0)
+    policy = CyclePolicy(cfg, BusLayout.from_config(cfg.bus), law, SafetyLog(), StopRequest())
+    for k in range(3):
+        s = _sample(k)
+        d = policy.step(s)
+        assert law.calls[-1] == "torque"  # step asked the law and deferred nothing to before the RPDO
+        policy.after_rpdo(s, d.torque)
+    assert law.calls == ["torque", "after_command"] * 3

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from acrobot_hil.config.models import Limits, PlantParams
 from acrobot_hil.dynamics import AcrobotModel, JointState
+from acrobot_hil.dynamics.com import com_state
 from acrobot_hil.safety import Envelope, SafetyLog
 from acrobot_hil.safety.envelope import from_equilibrium
 
@@ -38,3 +41,17 @@ def test_from_equilibrium() -> None:
     assert from_equilibrium(0.3, "upright") == 0.3
     assert math.isclose(from_equilibrium(math.pi + 0.3, "hanging"), 0.3)
     assert math.isclose(from_equilibrium(-math.pi - 0.3, "hanging"), -0.3)
+
+
+def test_the_com_limit_sits_exactly_where_com_state_puts_theta_s() -> None:
+    """The envelope's own θ_s (no velocities) against ``dynamics.com.com_state``: a CoM limit set to a seeded
+    state's θ_s, from the model with its CoMs off the link ends, is inside at that state and outside just past it."""
+    model = AcrobotModel.from_params(PlantParams(com_p=0.41, com_a=0.23, m_a=5.0))
+    rng = np.random.default_rng(3)
+    for tp, ta in rng.uniform(-0.6, 0.6, size=(200, 2)):
+        theta_s = abs(com_state(model, tp, ta, 0.0, 0.0).theta_s)
+        s = JointState(float(tp), float(ta), 0.0, 0.0)
+        wide = Limits(theta_p_max=3.0, theta_a_max=3.0)
+        assert Envelope(wide.model_copy(update={"com_angle_max": theta_s}), model).check(s, 0, SafetyLog())
+        past = wide.model_copy(update={"com_angle_max": math.nextafter(theta_s, 0.0)})
+        assert not Envelope(past, model).check(s, 0, SafetyLog())

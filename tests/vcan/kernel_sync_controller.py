@@ -22,21 +22,10 @@ import can
 from acrobot_hil.bus import open_transport
 from acrobot_hil.cia import NmtCommand, NmtState, SdoClient, heartbeat_message, nmt_message
 from acrobot_hil.runtime.kernel_sync import KernelSyncPacer, kernel_sync_support
-from acrobot_hil.runtime.pacer import MonotonicClock, Slot
+from acrobot_hil.runtime.pacer import MonotonicClock, NoHooks
 
 DRIVE, CONTROLLER = 2, 1
 RPDO1 = struct.Struct("<Hh")  # controlword, target torque per-mille (the default RPDO1 mapping)
-
-
-class Hooks:
-    def begin(self, slot: Slot) -> None:
-        pass
-
-    def drain(self, now_s: float) -> None:
-        pass
-
-    def stale(self, msg: can.Message, now_s: float) -> None:
-        pass
 
 
 def main(channel: str, rate: float, torque: int, overflow: int, end: str) -> int:
@@ -59,7 +48,7 @@ def main(channel: str, rate: float, torque: int, overflow: int, end: str) -> int
     # count toward the drive's RPDO watchdog in the healthy phase, which is not what the tests are about.
     pacer = KernelSyncPacer(tp, start, overflow, MonotonicClock(), period_ns, 30.0, max_age_ns=10**12)
     raise_at = int(end.split(":")[1]) if end.startswith("raise:") else -1
-    hooks = Hooks()
+    hooks = NoHooks()
     try:
         pacer.start()
         print("pacer running", flush=True)

@@ -178,10 +178,13 @@ def test_lockstep_balance_log_audit_and_capture(vcan_channel: str, tmp_path: Pat
 
 
 def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: Path) -> None:
-    # Heartbeat watchdog (0x1016) with 0x6007 = 1 (fault): the killed controller stops its heartbeat
-    # and its SYNCs; in lockstep the drive's wall-clock watchdog cuts torque at once (no cycles come).
-    heartbeat_ms = 5000
-    overrides = relaxed_timing(heartbeat_ms=heartbeat_ms, sync_loss_s=60.0)
+    # A SIGKILLed controller stops its SYNCs and its heartbeat at once. In lockstep the drive's cycles are
+    # SYNC time, which then stands still, so the heartbeat consumer (overdue in SYNC time and in wall time,
+    # firmware_sim/clock.py) cannot see the silence: the lockstep SYNC-loss watchdog, on the wall clock, is
+    # what must cut the torque (EMCY 0x8700), with 0x6007 = 1 taking the drive to fault. The heartbeat time is
+    # far beyond the test so that only the SYNC-loss path can trip.
+    sync_loss_s = 10.0
+    overrides = relaxed_timing(heartbeat_ms=60_000, sync_loss_s=sync_loss_s)
     overrides["emulator"]["abort_connection_option"] = 1
     cfg = write_config(tmp_path / "vcan.yaml", overrides)
     capture, log = tmp_path / "capture.log", tmp_path / "run.mcap"
@@ -210,13 +213,13 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
             procs.mark("controller SIGKILLed")
             assert controller.wait(30.0) == -signal.SIGKILL
             emcy = None
-            while emcy is None and time.monotonic() < killed_at + heartbeat_ms / 1000 + 30.0 * SLOW:
+            while emcy is None and time.monotonic() < killed_at + sync_loss_s + 30.0 * SLOW:
                 msg = watch.recv(timeout=1.0)
                 if msg is not None and msg.arbitration_id == EMCY_DRIVE:
                     emcy = msg
             assert emcy is not None, "no EMCY from the drive after the controller died"
             code, register = struct.unpack_from("<HB", emcy.data)
-            assert code == 0x8130, f"EMCY 0x{code:04X}, expected heartbeat loss 0x8130"
+            assert code == 0x8700, f"EMCY 0x{code:04X}, expected SYNC loss 0x8700"
             assert register & 0x10, "communication bit of the error register not set"
             # Be the SYNC master for one cycle to read the drive's state and torque from its TPDO.
             watch.send(can.Message(arbitration_id=SYNC, is_extended_id=False, data=b""))

@@ -1,0 +1,305 @@
+"""Certainty-equivalence adaptive LQR: identify the plant online, re-solve the LQR on the estimate.
+
+Why. The nominal LQR's linear closed loop on the true plant is stable only within about ±11 % of the masses and
+−5 %/+4 % of l_p (``acrobot-hil margins``): at the upright the τ_a → θ_a transfer has a right-half-plane zero
+0.016 1/s from an unstable pole, and every parameter moves that gap. No fixed law tuned on the nominal model
+survives ±12.5 % (issue 12 section 4). This law starts as the nominal ``lqr`` and re-identifies the plant while
+it balances, so its model error shrinks to what the data leaves.
+
+What it learns: the base parameters π = (a_pp, a_pa, a_aa, a_c, k_p, k_a, v_p, v_a) of ``sysid.regressor``
+(Coulomb friction left out), in the full nonlinear equations of motion M(q) q̈ + c(q, q̇) + V q̇ − g(q) = (0, τ_a),
+which are linear in π. Each control tick k gives two rows centred at k−1 (``raw_rows``): the central first and
+second differences of the measured angles, and the mean torque (u[k−2] + u[k−1])/2 (the zero-order-held torque
+the second difference integrates, with the triangle's weights). The nonlinear rows, not the upright's linear
+ones: under the nominal gain a 1° start sends θ_a 0.4 rad out, where the linear rows put M 50 % low (measured).
+Every column, and the torque, passes through the same two first-order low-passes (``filter_time``): a linear
+filter from a zero state keeps a linear equation exact, so this costs no bias, only a delay of 2·filter_time.
+
+A recursive least squares (prior = the nominal model, ``prior_fraction`` of each value) updates π every tick.
+Every ``update_period`` the LQR (``controller.lqr``'s weights, continuous ARE) is re-solved on the upright
+linearisation of π (``upright_map``: M at cos θ_a = 1, K_p = g(k_p + k_a), K_a = g k_a, V) and blended into the
+gain in use, if it passes three guards: excitation (every upright inertia and gravity constant's standard
+deviation has shrunk to ``confidence`` of its prior), bounds (each within ±``bound`` of nominal, M positive
+definite) and a stable design (the re-solved loop is stable on the estimate's model). Until then, and whenever a
+guard fails, the gain in use stays. A known probing multisine (``probe_amplitude`` N·m per sine) on the elbow
+supplies excitation for the first ``probe_duration`` s; for the first ``learn_time`` s the probe acts alone (no
+feedback: at l_p × 0.875 the nominal gain diverges at 30 1/s, the open-loop plant at 7.8 1/s), then the gain
+starts from the estimate if it is trusted by then, else from the nominal model.
+
+What it does not do: no Coulomb friction; a constant plant (forgetting 1 by default); on the realistic sensing
+(quantised angles, motor lag) the least squares is biased and the law falls (docs/adaptive.md, with numbers).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from acrobot_hil.config.adaptive import AdaptiveSettings
+from acrobot_hil.config.models import AcrobotConfig
+from acrobot_hil.control.batch import BatchController, wrap
+from acrobot_hil.control.linearise import without_coulomb
+from acrobot_hil.control.lqr import lqr_gain
+from acrobot_hil.dynamics import AcrobotModel
+from acrobot_hil.dynamics.state import JointState
+from acrobot_hil.sysid import regressor
+
+FloatArray = NDArray[np.float64]
+
+PARAMETERS: tuple[str, ...] = ("a_pp", "a_pa", "a_aa", "a_c", "k_p", "k_a", "v_p", "v_a")
+"""What the law identifies: ``sysid.regressor.BASE_PARAMETERS`` without the Coulomb frictions."""
+UPRIGHT: tuple[str, ...] = ("M_pp", "M_pa", "M_aa", "v_p", "v_a", "K_p", "K_a")
+"""What the LQR needs: the linearisation at the upright (M at cos θ_a = 1, K_* = ∂(gravity torque)/∂θ)."""
+# The upright constants the excitation test and the bounds apply to: the inertias and gravity constants (the
+# viscous frictions are small, may be 0, and barely move the upright's poles).
+PHYSICAL = np.array([0, 1, 2, 5, 6])
+# The ARE is re-solved only once an upright constant has moved by more than this fraction since the last solve.
+_RESOLVE = 1e-4
+
+
+def base_parameters(m: AcrobotModel) -> FloatArray:
+    """π of a model, in ``PARAMETERS`` order."""
+    return np.asarray(regressor.base_parameters(m)[: len(PARAMETERS)])
+
+
+def upright_map(g: float) -> FloatArray:
+    """T with (upright constants, ``UPRIGHT`` order) = T π: linear, so P maps to T P Tᵀ."""
+    T = np.zeros((len(UPRIGHT), len(PARAMETERS)))
+    T[0, 0], T[0, 3] = 1.0, 2.0  # M_pp = a_pp + 2 a_c
+    T[1, 1], T[1, 3] = 1.0, 1.0  # M_pa = a_pa + a_c
+    T[2, 2] = 1.0
+    T[3, 6] = T[4, 7] = 1.0
+    T[5, 4] = T[5, 5] = g  # K_p = g (k_p + k_a)
+    T[6, 5] = g
+    return T
+
+
+def upright_parameters(m: AcrobotModel) -> FloatArray:
+    """The upright constants of a model, in ``UPRIGHT`` order (Coulomb friction has no slope at rest)."""
+    return upright_map(m.g) @ base_parameters(m)
+
+
+def linear_model(theta: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(A, B) of ẋ = A x + B τ_a, x = (θ_p, θ_a, θ̇_p, θ̇_a), for the upright constants ``theta``."""
+    m_pp, m_pa, m_aa, v_p, v_a, k_p, k_a = (float(v) for v in theta)
+    inv = np.linalg.inv(np.array([[m_pp, m_pa], [m_pa, m_aa]]))
+    A = np.zeros((4, 4))
+    A[0, 2] = A[1, 3] = 1.0
+    A[2:, :2] = inv @ np.array([[k_p, k_a], [k_a, k_a]])
+    A[2:, 2:] = -inv @ np.diag([v_p, v_a])
+    B = np.zeros((4, 1))
+    B[2:, 0] = inv[:, 1]
+    return A, B
+
+
+def raw_rows(q0: FloatArray, q1: FloatArray, q2: FloatArray, tau: float, dt: float, g: float) -> FloatArray:
+    """The two rows of M(q) q̈ + c(q, q̇) + V q̇ − g(q) = (0, τ_a) at the middle of three consecutive samples.
+
+    ``q*`` are angle pairs (θ_p, θ_a); velocity and acceleration are their central differences. Shape (2, 9):
+    the eight regressor columns in ``PARAMETERS`` order, then the right-hand side. The full nonlinear rows, not
+    the upright's linear ones: under the nominal gain a start 1° off sends θ_a 0.4 rad out (measured), where
+    cos θ_a is 0.92 and the linear rows put M 50 % low."""
+    ap, aa = (q2 - 2.0 * q1 + q0) / (dt * dt)
+    wp, wa = (q2 - q0) / (2.0 * dt)
+    tp, ta = q1
+    c, s = math.cos(ta), math.sin(ta)
+    s_p, s_pa = math.sin(tp), math.sin(tp + ta)
+    return np.array(
+        [
+            [ap, aa, 0.0, 2.0 * c * ap + c * aa - s * (2.0 * wp * wa + wa * wa), -g * s_p, -g * s_pa, wp, 0.0, 0.0],
+            [0.0, ap, aa, c * ap + s * wp * wp, 0.0, -g * s_pa, 0.0, wa, tau],
+        ]
+    )
+
+
+class RecursiveLeastSquares:
+    """θ and its (normalised) covariance P, updated one row at a time; P0 from the prior's standard deviations."""
+
+    def __init__(self, theta0: FloatArray, prior_std: FloatArray, noise: float, forgetting: float = 1.0) -> None:
+        self.theta0 = np.asarray(theta0, dtype=float).copy()
+        self.p0 = np.diag((np.asarray(prior_std, dtype=float) / noise) ** 2)
+        self.forgetting = forgetting
+        self.theta = self.theta0.copy()
+        self.P = self.p0.copy()
+
+    def reset(self) -> None:
+        self.theta = self.theta0.copy()
+        self.P = self.p0.copy()
+
+    def update(self, phi: FloatArray, y: float) -> None:
+        p_phi = self.P @ phi
+        gain = p_phi / (1.0 + float(phi @ p_phi))
+        self.theta = self.theta + gain * (y - float(phi @ self.theta))
+        self.P = self.P - np.outer(gain, p_phi)
+
+    def forget(self) -> None:
+        if self.forgetting < 1.0:
+            self.P = self.P / self.forgetting
+
+
+class AdaptiveLqrController(BatchController):
+    """τ_a = −K̂ x + probe(t), K̂ the LQR of the model identified so far (the nominal LQR until it is trusted)."""
+
+    name = "adaptive-lqr"
+
+    def __init__(self, cfg: AcrobotConfig, settings: AdaptiveSettings | None = None) -> None:
+        if settings is None:
+            settings = cfg.controller.adaptive
+        self.settings = s = settings
+        w = cfg.controller.lqr
+        self.Q = np.diag(w.q)
+        self.R = np.array([[w.r]])
+        self.dt = 1.0 / cfg.sim.control_rate
+        self.limit = cfg.limits.torque
+        model = AcrobotModel.from_params(without_coulomb(cfg.controller_model))
+        self.g = model.g
+        self.T = upright_map(model.g)
+        self.pi_nominal = base_parameters(model)
+        self.theta_nominal = self.T @ self.pi_nominal
+        prior_std = np.abs(self.pi_nominal) * s.prior_fraction
+        prior_std[[6, 7]] = s.prior_viscous
+        self.rls = RecursiveLeastSquares(self.pi_nominal, prior_std, s.noise, s.forgetting)
+        self._prior_var = np.diag(self.T @ self.rls.p0 @ self.T.T)
+        A, B = linear_model(self.theta_nominal)
+        self.K_nominal = lqr_gain(A, B, self.Q, self.R)[0]
+        self._alpha = 1.0 - math.exp(-s.update_period / s.blend_time) if s.blend_time > 0 else 1.0
+        self._every = max(1, round(s.update_period / self.dt))
+        self._a = self.dt / (s.filter_time + self.dt)
+        rng = np.random.default_rng([s.seed, 0xAD7])
+        self._phases = rng.uniform(0.0, 2.0 * math.pi, len(s.probe_frequencies))
+        self._omegas = 2.0 * math.pi * np.asarray(s.probe_frequencies, dtype=float)
+        self._batch: list[AdaptiveLqrController] = []
+        self.reset()
+
+    def reset(self) -> None:
+        self.rls.reset()
+        self.K = self.K_nominal.copy()
+        self._q: list[FloatArray] = []
+        self._u: list[float] = [0.0, 0.0]  # the torques applied over the last two periods (clamped)
+        self._f1 = np.zeros((2, 9))
+        self._f2 = np.zeros((2, 9))
+        self._ticks = 0
+        self._solved: tuple[FloatArray, FloatArray] | None = None  # (estimate, its gain) of the last ARE solved
+        self.accepted = 0  # gain updates that passed every guard
+        self.rejected = 0  # updates a guard refused (after the excitation test passed)
+        self.first_accepted: float | None = None  # time (s) of the first accepted update
+        for c in self._batch:
+            c.reset()
+
+    @property
+    def pi(self) -> FloatArray:
+        """The current estimate of the base parameters, in ``PARAMETERS`` order."""
+        return self.rls.theta.copy()
+
+    @property
+    def theta(self) -> FloatArray:
+        """The current estimate of the upright constants, in ``UPRIGHT`` order."""
+        return np.asarray(self.T @ self.rls.theta)
+
+    def shrink(self) -> FloatArray:
+        """Each upright constant's standard deviation now, as a fraction of its prior's (1 = nothing learned)."""
+        return np.asarray(np.sqrt(np.maximum(np.diag(self.T @ self.rls.P @ self.T.T), 0.0) / self._prior_var))
+
+    def probe(self, t: float) -> float:
+        s = self.settings
+        if s.probe_amplitude == 0.0 or t >= s.probe_duration:
+            return 0.0
+        return s.probe_amplitude * float(np.sum(np.sin(self._omegas * t + self._phases)))
+
+    def _identify(self, q: FloatArray) -> None:
+        self._q.append(q)
+        if len(self._q) > 3:
+            del self._q[0]
+        if len(self._q) < 3:
+            return
+        raw = raw_rows(self._q[0], self._q[1], self._q[2], 0.5 * (self._u[0] + self._u[1]), self.dt, self.g)
+        self._f1 += self._a * (raw - self._f1)
+        self._f2 += self._a * (self._f1 - self._f2)
+        self.rls.forget()
+        for row in self._f2:
+            self.rls.update(row[:8], float(row[8]))
+
+    def _trusted_gain(self) -> FloatArray | None:
+        """The LQR gain of the current estimate, or None where a guard refuses it."""
+        s = self.settings
+        th = self.theta
+        if not bool(np.all(self.shrink()[PHYSICAL] <= s.confidence)):
+            return None
+        self.rejected += 1  # undone below if every other guard passes
+        if not bool(np.all(np.isfinite(th))):
+            return None
+        rel = th[PHYSICAL] / self.theta_nominal[PHYSICAL] - 1.0
+        if not bool(np.all(np.abs(rel) <= s.bound)) or th[0] * th[2] - th[1] * th[1] <= 0.0:
+            return None
+        if self._solved is not None:
+            done, K_done = self._solved
+            if float(np.max(np.abs(th[PHYSICAL] / done[PHYSICAL] - 1.0))) <= _RESOLVE:
+                self.rejected -= 1
+                return K_done  # the estimate has not moved: the last design still holds (and costs no ARE)
+        try:
+            A, B = linear_model(th)
+            K = lqr_gain(A, B, self.Q, self.R)[0]
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        if not bool(np.all(np.isfinite(K))) or float(np.max(np.linalg.eigvals(A - B @ K[None, :]).real)) >= 0.0:
+            return None
+        self.rejected -= 1
+        self._solved = (th.copy(), np.asarray(K))
+        return np.asarray(K)
+
+    def torque(self, state: JointState, t: float) -> float:
+        raw = np.array([float(v) for v in state])
+        if not bool(np.all(np.isfinite(raw))):
+            # No estimate from a broken measurement, and no torque on it: the safety layer takes it from here.
+            return 0.0
+        q = raw[:2]
+        x = np.array([wrap(q[0]), wrap(q[1]), raw[2], raw[3]])
+        # The differences take the angles as measured (unwrapped): a wrap between two samples is a 2π step.
+        self._identify(q)
+        self._ticks += 1
+        learning = t < self.settings.learn_time
+        if self._ticks % self._every == 0:
+            K = self._trusted_gain()
+            if K is not None:
+                # While learning the gain is not applied, so nothing needs smoothing: take the new one whole.
+                self.K = K if learning else self.K + self._alpha * (K - self.K)
+                self.accepted += 1
+                if self.first_accepted is None:
+                    self.first_accepted = t
+        # The learning phase: the probe alone (the nominal gain can diverge faster than the open-loop plant:
+        # 30 1/s against 7.8 1/s at l_p × 0.875, docs/adaptive.md), then the trusted gain, else the nominal one.
+        u = (0.0 if learning else -float(self.K @ x)) + self.probe(t)
+        # What the drive applies over the next period: the host clamps to limits.torque.
+        self._u = [self._u[1], min(self.limit, max(-self.limit, u))]
+        return u
+
+    def torque_batch(self, state: JointState, t: float) -> np.ndarray:
+        # One scalar law per case: each learns its own plant (the robust study's cases differ in theirs).
+        tp = np.atleast_1d(np.asarray(state.theta_p, dtype=float))
+        n = tp.size
+        while len(self._batch) < n:
+            saved, self._batch = self._batch, []
+            try:
+                c = copy.deepcopy(self)
+            finally:
+                self._batch = saved
+            c.reset()
+            self._batch.append(c)
+        cols = [np.broadcast_to(np.asarray(v, dtype=float), tp.shape) for v in state]
+        return np.array([self._batch[i].torque(JointState(*(float(v[i]) for v in cols)), t) for i in range(n)])
+
+
+__all__ = [
+    "PARAMETERS",
+    "UPRIGHT",
+    "AdaptiveLqrController",
+    "RecursiveLeastSquares",
+    "base_parameters",
+    "linear_model",
+    "raw_rows",
+    "upright_map",
+    "upright_parameters",
+]
