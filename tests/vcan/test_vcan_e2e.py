@@ -241,7 +241,8 @@ def test_sigkill_of_the_controller_trips_the_drive(vcan_channel: str, tmp_path: 
 
     # From the independent capture: the truth torque is zero in every cycle after the EMCY.
     frames = [(m.arbitration_id, bytes(m.data)) for m in read_capture(capture)]
-    at = max(i for i, (cob, d) in enumerate(frames) if cob == EMCY_DRIVE and d[:2] == b"\x30\x81")
+    sync_loss = struct.pack("<H", 0x8700)  # the EMCY code asserted above, as it is on the wire
+    at = max(i for i, (cob, d) in enumerate(frames) if cob == EMCY_DRIVE and d[:2] == sync_loss)
     before = [struct.unpack("<fL", d)[0] for cob, d in frames[:at] if cob == TRUTH_TAU]
     after = [struct.unpack("<fL", d)[0] for cob, d in frames[at:] if cob == TRUTH_TAU]
     assert any(abs(t) > 0.0 for t in before), "torque never flowed before the kill"
