@@ -173,8 +173,3 @@ class PdoConfig:
                 else:
                     tpdos.append(rt)
         self.rpdos, self.tpdos = rpdos, tpdos
-
-    def all_cob_ids(self, kind: str) -> set[int]:
-        """CAN ids configured (valid or not) for this node's RPDOs or TPDOs."""
-        base, count = (RPDO_COMM, self.n_rpdo) if kind == "rpdo" else (TPDO_COMM, self.n_tpdo)
-        return {self.store.get_int(base + n, 1) & 0x7FF for n in range(count)}
