@@ -51,7 +51,7 @@ import numpy as np
 from acrobot_hil.bus import CanTransport, open_transport
 from acrobot_hil.bus.cycle import layout_bound
 from acrobot_hil.cia import CONTROLWORD, Command
-from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.scaling import DeviceUnits
 from acrobot_hil.cli.common import with_overrides
 from acrobot_hil.cli.emulator import builtin_emulator
 from acrobot_hil.config import AcrobotConfig, load_config
@@ -221,6 +221,7 @@ def bench_config(
 def summarise(jitter: np.ndarray, latency: np.ndarray, miss: np.ndarray, host: np.ndarray) -> dict[str, float]:
     """Percentiles in µs over slots. ``latency``/``host``: NaN where a slot has none (a lost slot; a
     cycle that lacked a TPDO); ``miss``: per slot, lost slots included."""
+    latency_all, host_all = latency, host
     latency = latency[~np.isnan(latency)]
     host = host[~np.isnan(host)]
 
@@ -231,6 +232,7 @@ def summarise(jitter: np.ndarray, latency: np.ndarray, miss: np.ndarray, host: n
         return float(a.max()) * 1e6 if a.size else math.nan
 
     return {
+        **miss_causes(jitter, latency_all, miss, host_all),
         "jitter_p50_us": p(jitter, 50),
         "jitter_p99_us": p(jitter, 99),
         "jitter_max_us": mx(jitter),
@@ -243,6 +245,27 @@ def summarise(jitter: np.ndarray, latency: np.ndarray, miss: np.ndarray, host: n
         "misses": float(int(miss.sum())),
         "lost": float(jitter.size - latency.size),
         "cycles": float(jitter.size),
+    }
+
+
+def miss_causes(jitter: np.ndarray, latency: np.ndarray, miss: np.ndarray, host: np.ndarray) -> dict[str, float]:
+    """Each missed slot charged to the largest of the three parts of deadline → RPDO out: the wake-up's
+    lateness (``jitter``: the host's timer and scheduler, what the floor measures), SYNC → last TPDO in
+    (``latency − host``: the emulator's reply, its own wake-up included, and our receive) and the host share
+    (last TPDO in → RPDO out: our work). A lost slot (no latency) is ``misses_lost``; a missed cycle that lacked
+    a TPDO waited for it, so it is the reply's. Arrays per slot, as ``summarise`` takes them."""
+    idx = np.flatnonzero(miss)
+    lat, hst, jit = latency[idx], host[idx], jitter[idx]
+    lost = np.isnan(lat)
+    reply = np.where(np.isnan(hst), np.inf, lat - hst)
+    own = np.where(np.isnan(hst), -np.inf, hst)
+    parts = np.stack([jit, reply, own])[:, ~lost]
+    which = np.argmax(parts, axis=0) if parts.size else np.zeros(0, dtype=int)
+    return {
+        "misses_wake": float(np.count_nonzero(which == 0)),
+        "misses_reply": float(np.count_nonzero(which == 1)),
+        "misses_host": float(np.count_nonzero(which == 2)),
+        "misses_lost": float(np.count_nonzero(lost)),
     }
 
 
@@ -338,7 +361,7 @@ def run_baseline(cfg: AcrobotConfig, separate: bool, plumbing: Plumbing) -> dict
     booter.heartbeat.stop()
     network = canopen.Network(bus)
     network.connect()
-    sc = Scaling.from_bus(cfg.bus)
+    sc = DeviceUnits.from_bus(cfg.bus)
     ctrl = make_controller(cfg.controller.kind, cfg)
     values: dict[int, bytes] = {}
     got = threading.Event()
@@ -773,6 +796,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{rate:>6} ours vs the floor charged with our median SYNC→RPDO: floor misses "
             f"{f['misses_with_work']:.0f}, ours ×{_fmt_x(r['vs_floor_with_work']['ours_misses_x_floor'])}"
+        )
+        o = r["ours"]
+        print(
+            f"{rate:>6} ours' misses by their largest part: wake-up {o['misses_wake']:.0f}, SYNC→last TPDO "
+            f"{o['misses_reply']:.0f}, host share {o['misses_host']:.0f}, lost slots {o['misses_lost']:.0f}"
         )
     print("all times in µs; × = multiple of the floor's figure in the same run (n/a: the floor's is 0)")
     results["rows"] = table_rows(results)

@@ -98,9 +98,16 @@ class LoopbackBus(can.BusABC):
     def send_many(self, msgs: Sequence[can.Message]) -> None:
         self._sock.sendall(b"".join([self._pack(m) for m in msgs]))
 
-    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while len(self._buf) < _FRAME.size:
+    @staticmethod
+    def _deadline_ns(timeout: float | None) -> int | None:
+        """``time.monotonic_ns`` at which a receive with ``timeout`` (s; None: none) gives up."""
+        return None if timeout is None else time.monotonic_ns() + max(0, round(timeout * 1e9))
+
+    def _fill(self, size: int, deadline_ns: int | None) -> bool:
+        """Read from the socket until ``size`` bytes are buffered (True) or ``deadline_ns`` has passed (False).
+
+        What has arrived is taken first, so a deadline already past still hands out a buffered frame."""
+        while len(self._buf) < size:
             try:
                 chunk = self._sock.recv(65536, socket.MSG_DONTWAIT)
                 if not chunk:
@@ -109,20 +116,28 @@ class LoopbackBus(can.BusABC):
                 continue
             except BlockingIOError:
                 pass
-            left = None if deadline is None else deadline - time.monotonic()
+            left = None if deadline_ns is None else (deadline_ns - time.monotonic_ns()) / 1e9
             if left is not None and left <= 0:
-                return None, False
+                return False
             select.select([self._sock], [], [], left)
-        cid, dlc, data = _FRAME.unpack_from(self._buf)
-        del self._buf[: _FRAME.size]
-        msg = can.Message(
+        return True
+
+    @staticmethod
+    def _message(cid: int, dlc: int, data: bytes) -> can.Message:
+        return can.Message(
             timestamp=time.time(),
             arbitration_id=cid & ~_EXT,
             is_extended_id=bool(cid & _EXT),
             dlc=dlc,
             data=data[:dlc],
         )
-        return msg, False
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if not self._fill(_FRAME.size, self._deadline_ns(timeout)):
+            return None, False
+        cid, dlc, data = _FRAME.unpack_from(self._buf)
+        del self._buf[: _FRAME.size]
+        return self._message(cid, dlc, data), False
 
     def shutdown(self) -> None:
         super().shutdown()
@@ -181,20 +196,9 @@ class WiredLoopbackBus(LoopbackBus):
         self._sock.sendall(b"".join([self._pack_wired(m, t) for m, t in wired]))
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        deadline = None if timeout is None else time.monotonic_ns() + max(0, round(timeout * 1e9))
-        while len(self._buf) < _WIRED.size:
-            try:
-                chunk = self._sock.recv(65536, socket.MSG_DONTWAIT)
-                if not chunk:
-                    raise can.CanOperationError("loopback bus: peer closed")
-                self._buf += chunk
-                continue
-            except BlockingIOError:
-                pass
-            left = None if deadline is None else (deadline - time.monotonic_ns()) / 1e9
-            if left is not None and left <= 0:
-                return None, False
-            select.select([self._sock], [], [], left)
+        deadline = self._deadline_ns(timeout)
+        if not self._fill(_WIRED.size, deadline):
+            return None, False
         cid, dlc, data, deliver = _WIRED.unpack_from(self._buf)
         # Not on the wire's end yet: wait for it, but no longer than the caller's timeout; the frame
         # stays in the buffer until its time has come.
@@ -211,11 +215,4 @@ class WiredLoopbackBus(LoopbackBus):
             self.late_ns.append(time.monotonic_ns() - deliver)
         self.link.heard(deliver)
         self._reply_after = self.link.free_ns if cid == self.reply_to else None
-        msg = can.Message(
-            timestamp=time.time(),
-            arbitration_id=cid & ~_EXT,
-            is_extended_id=bool(cid & _EXT),
-            dlc=dlc,
-            data=data[:dlc],
-        )
-        return msg, False
+        return self._message(cid, dlc, data), False

@@ -43,7 +43,7 @@ from acrobot_hil.cia.emcy import EmcyCode, ErrorRegister, emcy_name
 from acrobot_hil.cia.nmt import heartbeat_consumer_entry
 from acrobot_hil.cia.od import pdo_entry
 from acrobot_hil.cia.pdo import COB_ID_INVALID, parse_entry_spec
-from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.scaling import DeviceUnits
 from acrobot_hil.cia.sdo import SdoAbortCode
 from acrobot_hil.config.bus import BusConfig
 from acrobot_hil.config.emulator import EmulatorConfig
@@ -75,7 +75,7 @@ class Cia402Drive(Node):
         super().__init__(bus.drive_node_id, od, send, clock)
         self.bus, self.emu = bus, emu
         self.plant, self.motor = plant, motor
-        self.scaling = Scaling.from_bus(bus)
+        self.scaling = DeviceUnits.from_bus(bus)
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.transitions: list[tuple[State, State, tuple[int, ...]]] = []
         self._demand = 0.0  # torque demand (N·m) held over the next cycle

@@ -8,7 +8,7 @@ of the motor current (the drive measures current), so the motor's lag shows in i
 from __future__ import annotations
 
 from acrobot_hil.cia.cia402 import Obj
-from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.scaling import DeviceUnits
 from firmware_sim.motor import Motor
 from firmware_sim.plant import Plant
 from firmware_sim.sensors import wrap_i32
@@ -16,7 +16,7 @@ from firmware_sim.store import ObjectStore
 
 
 class DriveSensing:
-    def __init__(self, store: ObjectStore, plant: Plant, motor: Motor, scaling: Scaling) -> None:
+    def __init__(self, store: ObjectStore, plant: Plant, motor: Motor, scaling: DeviceUnits) -> None:
         self.store, self.plant, self.motor, self.scaling = store, plant, motor, scaling
         # Torque of the motor current over the last cycle (set by the emulator at SYNC): what 0x6077 reports.
         self.measured_torque = 0.0

@@ -57,7 +57,7 @@ from acrobot_hil.cia.pdo import (
     mapping_value,
     parse_entry_spec,
 )
-from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.scaling import DeviceUnits
 from acrobot_hil.cia.sdo import SdoAbortCode, SdoError
 from acrobot_hil.cia.sdo_client import SdoClient
 from acrobot_hil.cia.sync import SyncCounter, decode_sync, sync_message
@@ -71,6 +71,7 @@ __all__ = [
     "AbortConnectionOption",
     "Command",
     "DataType",
+    "DeviceUnits",
     "Emcy",
     "EmcyCode",
     "Function",
@@ -82,7 +83,6 @@ __all__ = [
     "PdoEntry",
     "PdoMap",
     "QuickStopOption",
-    "Scaling",
     "SdoAbortCode",
     "SdoClient",
     "SdoError",

@@ -121,6 +121,10 @@ class PdoMap:
         """Payload for ``values`` in mapping order (integers must fit their type)."""
         return self._struct.pack(*values)
 
+    def pack_into(self, buffer: bytearray, values: Sequence[int | float | bool]) -> None:
+        """``pack`` written into ``buffer`` (at least ``size`` bytes) in place: no new bytes object per frame."""
+        self._struct.pack_into(buffer, 0, *values)
+
     def unpack(self, data: bytes | bytearray) -> tuple[int | float | bool, ...]:
         """Values in mapping order; raises ``ValueError`` unless ``len(data) == size``."""
         if len(data) != self._struct.size:

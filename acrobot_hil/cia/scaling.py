@@ -64,8 +64,7 @@ class DeviceUnits:
 
     One of three conversions with three jobs: this one (the wire's units, for whoever stands at a device);
     ``joint.JointScale`` (one joint's counts to the host's calibrated angle: sign and zero offset, which a
-    device never applies); ``TorqueScale`` (the torque unit, which this class uses rather than repeats).
-    ``Scaling`` is this class's former name, kept for the emulator and the test bus models."""
+    device never applies); ``TorqueScale`` (the torque unit, which this class uses rather than repeats)."""
 
     drive_counts_per_rev: int
     encoder_counts_per_rev: int
@@ -120,6 +119,4 @@ class DeviceUnits:
         return _wrap_i32(math.floor(omega * self.encoder_counts_per_rev / _TWO_PI + 0.5))
 
 
-Scaling = DeviceUnits  # the former name (firmware_sim, tests/runtime's bus models, acrobot_hil.cia's exports)
-
-__all__ = ["DeviceUnits", "Scaling", "TorqueScale"]
+__all__ = ["DeviceUnits", "TorqueScale"]

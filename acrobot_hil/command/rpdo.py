@@ -27,6 +27,12 @@ class RpdoEncoder:
         self._values[self._tq] = torque_permille
         return self.pdo.pack(self._values)
 
+    def payload_into(self, buffer: bytearray, controlword: int, torque_permille: int) -> None:
+        """``payload`` written into ``buffer`` in place: the loop refills one RPDO frame's data every cycle."""
+        self._values[self._cw] = controlword & 0xFFFF
+        self._values[self._tq] = torque_permille
+        self.pdo.pack_into(buffer, self._values)
+
     def message(self, controlword: int, tau: float) -> tuple[can.Message, int]:
         """The frame and the per-mille value it carries (what the drive will apply)."""
         permille = self.scale.to_permille(tau)

@@ -14,6 +14,7 @@ from pydantic import Field, PositiveFloat, model_validator
 
 from acrobot_hil.config.adaptive import AdaptiveSettings
 from acrobot_hil.config.base import MAX_SIM_DURATION, NonNegFloat, StrictModel
+from acrobot_hil.config.dither import DitherSettings
 from acrobot_hil.config.estimator import EstimatorSettings
 from acrobot_hil.config.lqr_integral import LqrIntegralGains
 from acrobot_hil.config.mpc import MpcSettings
@@ -172,6 +173,11 @@ class LqrWeights(StrictModel):
     robust_gain_bound: float = Field(
         default=10.0, ge=1.0, le=1000.0, description="design robust only: each gain within ×/÷ this of the LQR's."
     )
+    gain_factors: tuple[PositiveFloat, PositiveFloat, PositiveFloat, PositiveFloat] | None = Field(
+        default=None,
+        description="Multiply the designed gain entrywise (θ_p, θ_a, θ̇_p, θ̇_a) by these; written by "
+        "python -m acrobot_hil.control.scenario_gain (docs/controllers.md). None = 1, 1, 1, 1.",
+    )
 
 
 class PflGains(StrictModel):
@@ -195,6 +201,7 @@ class ControllerConfig(StrictModel):
     mpc: MpcSettings = MpcSettings()
     adaptive: AdaptiveSettings = AdaptiveSettings()
     sysid: ExcitationSettings = ExcitationSettings()
+    dither: DitherSettings = DitherSettings()
     model: PlantParams | None = Field(
         default=None, description="The controller's model of the plant; None = the plant itself."
     )

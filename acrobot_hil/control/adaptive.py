@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,6 +57,7 @@ UPRIGHT: tuple[str, ...] = ("M_pp", "M_pa", "M_aa", "v_p", "v_a", "K_p", "K_a")
 # The upright constants the excitation test and the bounds apply to: the inertias and gravity constants (the
 # viscous frictions are small, may be 0, and barely move the upright's poles).
 PHYSICAL = np.array([0, 1, 2, 5, 6])
+_PHYS = tuple(int(i) for i in PHYSICAL)
 # The ARE is re-solved only once an upright constant has moved by more than this fraction since the last solve.
 _RESOLVE = 1e-4
 
@@ -102,42 +104,80 @@ def raw_rows(q0: FloatArray, q1: FloatArray, q2: FloatArray, tau: float, dt: flo
     the eight regressor columns in ``PARAMETERS`` order, then the right-hand side. The full nonlinear rows, not
     the upright's linear ones: under the nominal gain a start 1° off sends θ_a 0.4 rad out (measured), where
     cos θ_a is 0.92 and the linear rows put M 50 % low."""
-    ap, aa = (q2 - 2.0 * q1 + q0) / (dt * dt)
-    wp, wa = (q2 - q0) / (2.0 * dt)
-    tp, ta = q1
-    c, s = math.cos(ta), math.sin(ta)
-    s_p, s_pa = math.sin(tp), math.sin(tp + ta)
+    p0, a0, p1, a1, p2, a2 = (float(v) for v in (q0[0], q0[1], q1[0], q1[1], q2[0], q2[1]))
+    ap, aa, x_p, grav_p, grav_pa, wp, x_a, wa, tau = _terms(p0, a0, p1, a1, p2, a2, tau, dt, g)
     return np.array(
         [
-            [ap, aa, 0.0, 2.0 * c * ap + c * aa - s * (2.0 * wp * wa + wa * wa), -g * s_p, -g * s_pa, wp, 0.0, 0.0],
-            [0.0, ap, aa, c * ap + s * wp * wp, 0.0, -g * s_pa, 0.0, wa, tau],
+            [ap, aa, 0.0, x_p, grav_p, grav_pa, wp, 0.0, 0.0],
+            [0.0, ap, aa, x_a, 0.0, grav_pa, 0.0, wa, tau],
         ]
     )
 
 
+def _terms(
+    p0: float, a0: float, p1: float, a1: float, p2: float, a2: float, tau: float, dt: float, g: float
+) -> list[float]:
+    """The nine distinct entries of ``raw_rows``, on plain floats: (θ̈_p, θ̈_a, the passive row's a_c column,
+    −g sin θ_p, −g sin(θ_p + θ_a), θ̇_p, the active row's a_c column, θ̇_a, τ). The rest are 0 or repeats, and
+    stay so through the (linear, elementwise) filters, so the law's per tick path filters these nine only."""
+    dt2 = dt * dt
+    ap = (p2 - 2.0 * p1 + p0) / dt2
+    aa = (a2 - 2.0 * a1 + a0) / dt2
+    wp = (p2 - p0) / (2.0 * dt)
+    wa = (a2 - a0) / (2.0 * dt)
+    c, s = math.cos(a1), math.sin(a1)
+    return [
+        ap,
+        aa,
+        2.0 * c * ap + c * aa - s * (2.0 * wp * wa + wa * wa),
+        -g * math.sin(p1),
+        -g * math.sin(p1 + a1),
+        wp,
+        c * ap + s * wp * wp,
+        wa,
+        tau,
+    ]
+
+
 class RecursiveLeastSquares:
-    """θ and its (normalised) covariance P, updated one row at a time; P0 from the prior's standard deviations."""
+    """θ and its (normalised) covariance P, updated one row at a time; P0 from the prior's standard deviations.
+
+    ``update`` and ``forget`` work in place on preallocated arrays: the same operations, in the same order, as
+    ``P φ``, ``θ + k e``, ``P − k (P φ)ᵀ`` written as expressions, without their temporaries (tests/control/
+    test_adaptive_fast.py holds the expression form and checks the law's torques against it). Not a block
+    update of several rows at once (the matrix inversion lemma): P collapses from the prior by orders of
+    magnitude within the first rows, the covariance form loses those digits, and a block form moved the law's
+    torque by 1.9e-9 N·m on a seeded 1 s run at l_p × 0.875 (a scratch experiment), where this order moves it
+    by 0."""
 
     def __init__(self, theta0: FloatArray, prior_std: FloatArray, noise: float, forgetting: float = 1.0) -> None:
         self.theta0 = np.asarray(theta0, dtype=float).copy()
         self.p0 = np.diag((np.asarray(prior_std, dtype=float) / noise) ** 2)
         self.forgetting = forgetting
-        self.theta = self.theta0.copy()
-        self.P = self.p0.copy()
+        n = self.theta0.size
+        self._p_phi = np.empty(n)
+        self._gain = np.empty(n)
+        self._step = np.empty(n)
+        self._outer = np.empty((n, n))
+        self.reset()
 
     def reset(self) -> None:
         self.theta = self.theta0.copy()
         self.P = self.p0.copy()
 
     def update(self, phi: FloatArray, y: float) -> None:
-        p_phi = self.P @ phi
-        gain = p_phi / (1.0 + float(phi @ p_phi))
-        self.theta = self.theta + gain * (y - float(phi @ self.theta))
-        self.P = self.P - np.outer(gain, p_phi)
+        p_phi, gain, step, outer = self._p_phi, self._gain, self._step, self._outer
+        self.P.dot(phi, out=p_phi)
+        np.divide(p_phi, 1.0 + phi.dot(p_phi), out=gain)
+        np.multiply(gain, y - phi.dot(self.theta), out=step)
+        self.theta += step
+        # (A view made here, not kept: a deep copy, as torque_batch makes, would part a kept view from its base.)
+        np.multiply(gain[:, None], p_phi, out=outer)
+        self.P -= outer
 
     def forget(self) -> None:
         if self.forgetting < 1.0:
-            self.P = self.P / self.forgetting
+            self.P /= self.forgetting
 
 
 class AdaptiveLqrController(BatchController):
@@ -159,28 +199,37 @@ class AdaptiveLqrController(BatchController):
         self.T = upright_map(model.g)
         self.pi_nominal = base_parameters(model)
         self.theta_nominal = self.T @ self.pi_nominal
+        self._nominal = self.theta_nominal.tolist()
+        self._phi = np.empty(len(PARAMETERS))  # one buffer for the rows handed to the least squares (read, not kept)
         prior_std = np.abs(self.pi_nominal) * s.prior_fraction
         prior_std[[6, 7]] = s.prior_viscous
         self.rls = RecursiveLeastSquares(self.pi_nominal, prior_std, s.noise, s.forgetting)
         self._prior_var = np.diag(self.T @ self.rls.p0 @ self.T.T)
+        self._prior_var_list = self._prior_var.tolist()
+        self._T_nonzero = [[(j, float(v)) for j, v in enumerate(row) if v != 0.0] for row in self.T]
         A, B = linear_model(self.theta_nominal)
         self.K_nominal = lqr_gain(A, B, self.Q, self.R)[0]
         self._alpha = 1.0 - math.exp(-s.update_period / s.blend_time) if s.blend_time > 0 else 1.0
         self._every = max(1, round(s.update_period / self.dt))
+        self._learn_time = s.learn_time
         self._a = self.dt / (s.filter_time + self.dt)
         rng = np.random.default_rng([s.seed, 0xAD7])
         self._phases = rng.uniform(0.0, 2.0 * math.pi, len(s.probe_frequencies))
         self._omegas = 2.0 * math.pi * np.asarray(s.probe_frequencies, dtype=float)
+        self._probe = [(float(w), float(p)) for w, p in zip(self._omegas, self._phases, strict=True)]
         self._batch: list[AdaptiveLqrController] = []
         self.reset()
 
     def reset(self) -> None:
         self.rls.reset()
         self.K = self.K_nominal.copy()
-        self._q: list[FloatArray] = []
-        self._u: list[float] = [0.0, 0.0]  # the torques applied over the last two periods (clamped)
-        self._f1 = np.zeros((2, 9))
-        self._f2 = np.zeros((2, 9))
+        self._k = [float(v) for v in self.K]  # K as floats: the per-tick product without a numpy call
+        self._hist: list[tuple[float, float]] = []  # the last two angle pairs (θ_p, θ_a) as measured
+        self._u0 = self._u1 = 0.0  # the torques applied over the last two periods (clamped)
+        # The two low-pass stages' states of the rows' nine distinct entries (``_terms``), as floats: nine scalar
+        # updates a tick cost less than the numpy calls on a (2, 9) array, and are the same operations.
+        self._f1 = [0.0] * 9
+        self._f2 = [0.0] * 9
         self._ticks = 0
         self._solved: tuple[FloatArray, FloatArray] | None = None  # (estimate, its gain) of the last ARE solved
         self.accepted = 0  # gain updates that passed every guard
@@ -201,42 +250,63 @@ class AdaptiveLqrController(BatchController):
 
     def shrink(self) -> FloatArray:
         """Each upright constant's standard deviation now, as a fraction of its prior's (1 = nothing learned)."""
-        return np.asarray(np.sqrt(np.maximum(np.diag(self.T @ self.rls.P @ self.T.T), 0.0) / self._prior_var))
+        return np.array(self._shrink(range(len(UPRIGHT))))
+
+    def _shrink(self, rows: Sequence[int]) -> list[float]:
+        # diag(T P Tᵀ) from T's few non-zeros (at most two a row): a handful of products on floats where the
+        # matrix products cost several numpy calls every update_period.
+        P = self.rls.P.tolist()
+        out = []
+        for i in rows:
+            nz = self._T_nonzero[i]
+            var = sum(a * b * P[j][k] for j, a in nz for k, b in nz)
+            out.append(math.sqrt(max(var, 0.0) / self._prior_var_list[i]))
+        return out
 
     def probe(self, t: float) -> float:
         s = self.settings
         if s.probe_amplitude == 0.0 or t >= s.probe_duration:
             return 0.0
-        return s.probe_amplitude * float(np.sum(np.sin(self._omegas * t + self._phases)))
+        return s.probe_amplitude * sum(math.sin(w * t + p) for w, p in self._probe)
 
-    def _identify(self, q: FloatArray) -> None:
-        self._q.append(q)
-        if len(self._q) > 3:
-            del self._q[0]
-        if len(self._q) < 3:
+    def _identify(self, tp: float, ta: float) -> None:
+        hist = self._hist
+        if len(hist) < 2:
+            hist.append((tp, ta))
             return
-        raw = raw_rows(self._q[0], self._q[1], self._q[2], 0.5 * (self._u[0] + self._u[1]), self.dt, self.g)
-        self._f1 += self._a * (raw - self._f1)
-        self._f2 += self._a * (self._f1 - self._f2)
-        self.rls.forget()
-        for row in self._f2:
-            self.rls.update(row[:8], float(row[8]))
+        (p0, a0), (p1, a1) = hist
+        hist[0] = hist[1]
+        hist[1] = (tp, ta)
+        raw = _terms(p0, a0, p1, a1, tp, ta, 0.5 * (self._u0 + self._u1), self.dt, self.g)
+        a = self._a
+        f1 = [f + a * (x - f) for f, x in zip(self._f1, raw, strict=True)]
+        f2 = [f + a * (x - f) for f, x in zip(self._f2, f1, strict=True)]
+        self._f1, self._f2 = f1, f2
+        ap, aa, x_p, grav_p, grav_pa, wp, x_a, wa, tau = f2
+        rls, phi = self.rls, self._phi
+        rls.forget()
+        phi[:] = (ap, aa, 0.0, x_p, grav_p, grav_pa, wp, 0.0)
+        rls.update(phi, 0.0)
+        phi[:] = (0.0, ap, aa, x_a, 0.0, grav_pa, 0.0, wa)
+        rls.update(phi, tau)
 
     def _trusted_gain(self) -> FloatArray | None:
         """The LQR gain of the current estimate, or None where a guard refuses it."""
+        # The guards on floats (the same comparisons as on arrays, without a numpy call each).
         s = self.settings
         th = self.theta
-        if not bool(np.all(self.shrink()[PHYSICAL] <= s.confidence)):
+        if not all(v <= s.confidence for v in self._shrink(_PHYS)):
             return None
         self.rejected += 1  # undone below if every other guard passes
-        if not bool(np.all(np.isfinite(th))):
+        t = th.tolist()
+        if not all(math.isfinite(v) for v in t):
             return None
-        rel = th[PHYSICAL] / self.theta_nominal[PHYSICAL] - 1.0
-        if not bool(np.all(np.abs(rel) <= s.bound)) or th[0] * th[2] - th[1] * th[1] <= 0.0:
+        if not all(abs(t[i] / self._nominal[i] - 1.0) <= s.bound for i in _PHYS) or t[0] * t[2] - t[1] * t[1] <= 0.0:
             return None
         if self._solved is not None:
             done, K_done = self._solved
-            if float(np.max(np.abs(th[PHYSICAL] / done[PHYSICAL] - 1.0))) <= _RESOLVE:
+            d = done.tolist()
+            if max(abs(t[i] / d[i] - 1.0) for i in _PHYS) <= _RESOLVE:
                 self.rejected -= 1
                 return K_done  # the estimate has not moved: the last design still holds (and costs no ARE)
         try:
@@ -251,29 +321,36 @@ class AdaptiveLqrController(BatchController):
         return np.asarray(K)
 
     def torque(self, state: JointState, t: float) -> float:
-        raw = np.array([float(v) for v in state])
-        if not bool(np.all(np.isfinite(raw))):
+        tp, ta, wp, wa = state
+        return self._tick(float(tp), float(ta), float(wp), float(wa), t)
+
+    def _tick(self, tp: float, ta: float, wp: float, wa: float, t: float) -> float:
+        """One control period on plain floats (``torque``'s body; ``torque_batch`` calls it per case)."""
+        if not (math.isfinite(tp) and math.isfinite(ta) and math.isfinite(wp) and math.isfinite(wa)):
             # No estimate from a broken measurement, and no torque on it: the safety layer takes it from here.
             return 0.0
-        q = raw[:2]
-        x = np.array([wrap(q[0]), wrap(q[1]), raw[2], raw[3]])
         # The differences take the angles as measured (unwrapped): a wrap between two samples is a 2π step.
-        self._identify(q)
+        self._identify(tp, ta)
         self._ticks += 1
-        learning = t < self.settings.learn_time
+        learning = t < self._learn_time
         if self._ticks % self._every == 0:
             K = self._trusted_gain()
             if K is not None:
                 # While learning the gain is not applied, so nothing needs smoothing: take the new one whole.
                 self.K = K if learning else self.K + self._alpha * (K - self.K)
+                self._k = [float(v) for v in self.K]
                 self.accepted += 1
                 if self.first_accepted is None:
                     self.first_accepted = t
         # The learning phase: the probe alone (the nominal gain can diverge faster than the open-loop plant:
         # 30 1/s against 7.8 1/s at l_p × 0.875, docs/adaptive.md), then the trusted gain, else the nominal one.
-        u = (0.0 if learning else -float(self.K @ x)) + self.probe(t)
+        if learning:
+            u = self.probe(t)
+        else:
+            k = self._k
+            u = -(k[0] * wrap(tp) + k[1] * wrap(ta) + k[2] * wp + k[3] * wa) + self.probe(t)
         # What the drive applies over the next period: the host clamps to limits.torque.
-        self._u = [self._u[1], min(self.limit, max(-self.limit, u))]
+        self._u0, self._u1 = self._u1, min(self.limit, max(-self.limit, u))
         return u
 
     def torque_batch(self, state: JointState, t: float) -> np.ndarray:
@@ -288,8 +365,9 @@ class AdaptiveLqrController(BatchController):
                 self._batch = saved
             c.reset()
             self._batch.append(c)
-        cols = [np.broadcast_to(np.asarray(v, dtype=float), tp.shape) for v in state]
-        return np.array([self._batch[i].torque(JointState(*(float(v[i]) for v in cols)), t) for i in range(n)])
+        cols = [np.broadcast_to(np.asarray(v, dtype=float), tp.shape).ravel().tolist() for v in state]
+        laws = self._batch[:n]
+        return np.array([c._tick(a, b, w, v, t) for c, a, b, w, v in zip(laws, *cols, strict=True)])
 
 
 __all__ = [

@@ -35,6 +35,12 @@ class Controller(ABC):
     def reset(self) -> None:  # noqa: B027 - stateless controllers need no reset
         """Forget any internal state (integrators, filters) before a new run."""
 
+    def after_command(self) -> None:  # noqa: B027 - most laws defer nothing
+        """Work the last ``torque`` call left for later: the bus loop calls this once the RPDO is out, so it is
+        not between the last TPDO and the RPDO (the Kalman stage's prediction for the next period). A driver
+        without an RPDO (the offline simulator) never calls it, so a law must not depend on it being called:
+        its next ``torque`` does the work itself if it is still owed. The default defers nothing."""
+
     def telemetry(self) -> VirtualInputs | None:
         """The law's internal quantities of the last ``torque`` call, for the log; None for a law without any
         (only the CoM-pendulum laws have virtual inputs). A wrapper answers for itself, not for what it wraps."""

@@ -8,6 +8,9 @@ With ``lqr.discrete`` it comes from the discrete ARE of the zero-order-hold disc
 With ``lqr.design: robust`` that gain is then re-optimised for the worst closed-loop transient over the model
 ±``lqr.robust_spread`` in each of m_p, m_a, l_p, l_a, the configured estimator in the loop
 (``control.robust_gain``; docs/controllers.md has what it buys and what it does not).
+
+``lqr.gain_factors`` then multiplies the gain entrywise: the factors that ``control.scenario_gain`` designs on
+nonlinear simulations of the model levels, applied to the LQR gain of whatever model the controller is given.
 """
 
 from __future__ import annotations
@@ -66,6 +69,8 @@ class LqrController(BatchController):
         self.K = lqr_gain(self.A, self.B, np.diag(w.q), np.array([[w.r]]), dt)
         if w.design == "robust":
             self.K = design_robust(cfg, self.K)
+        if w.gain_factors is not None:
+            self.K = self.K * np.asarray(w.gain_factors, dtype=float)[None, :]
         self._k = tuple(float(v) for v in self.K[0])
 
     def torque(self, state: JointState, t: float) -> float:

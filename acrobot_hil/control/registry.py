@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.control.batch import BatchController
+from acrobot_hil.control.dither import with_dither
 from acrobot_hil.control.kapitza import KapitzaController, KapitzaLiteralController
 from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.control.lqr_integral import LqrIntegralController
@@ -33,7 +34,7 @@ def _adaptive(cfg: AcrobotConfig) -> BatchController:
     # The online re-identifying LQR (docs/adaptive.md), loaded like the MPC only when it is built.
     from acrobot_hil.control.adaptive import AdaptiveLqrController
 
-    return AdaptiveLqrController(cfg)
+    return AdaptiveLqrController(cfg, cfg.controller.adaptive)
 
 
 CONTROLLERS: dict[str, Callable[[AcrobotConfig], BatchController]] = {
@@ -74,4 +75,5 @@ def make_controller(kind: str, cfg: AcrobotConfig, *, period: float | None = Non
     if kind != canonical_name(kind):
         # The same law; it answers to the name it was asked for, so a run's tables and logs say what its config says.
         law.name = kind
-    return with_estimator(law, cfg, period)
+    # The dither sits under the estimator, so the filter predicts with the torque actually commanded.
+    return with_estimator(with_dither(law, cfg, period), cfg, period)

@@ -141,7 +141,7 @@ class KalmanEstimator:
     period needs them (predict with the torque held since the last step, then correct), for drivers with no
     RPDO to wait for: the offline simulator and the batch sweeps (arrays of states).
 
-    A float state takes a scalar path (``_predict_scalar``, ``_correct_scalar``): the same arithmetic as the
+    A float state takes a scalar path (``_predict_scalar``, the scalar branch of ``update``): the same arithmetic as the
     generic ``rk4``/``derivative`` in the same order, with the model's constants read once, so its results are
     those of the generic path (``tests/estimation/test_kalman_fast.py`` holds both to a reference filter)."""
 
@@ -196,45 +196,50 @@ class KalmanEstimator:
 
     def correct(self, theta_p: Num, theta_a: Num) -> Estimate:
         """The posterior from the prior and the measured angles (the measurement update)."""
+        return Estimate(*self.update(theta_p, theta_a))
+
+    def update(self, theta_p: Num, theta_a: Num) -> tuple[Num, ...]:
+        """``correct`` without the ``Estimate``: the posterior as the tuple (θ_p, θ_a, θ̇_p, θ̇_a, d_p, d_a).
+
+        What the bus loop's law calls between the last TPDO and the RPDO: building the ``Estimate`` for the log
+        can wait until the RPDO is out (``EstimatedController.last_estimate`` builds it when asked)."""
         xp = self._prior
         self._prior = None
         if xp is not None and type(xp[0]) is float and type(theta_p) is float and type(theta_a) is float:
-            x = self._correct_scalar(xp, theta_p, theta_a)
-        elif xp is None or np.shape(xp[0]) != np.shape(theta_p):
+            # The scalar path, written out here rather than called: it runs between the last TPDO and the RPDO.
+            # wrap_angle written out (the same floor modulo): a call per angle is a fifth of this branch.
+            ep = (theta_p - xp[0] + _PI) % _TWO_PI - _PI
+            ea = (theta_a - xp[1] + _PI) % _TWO_PI - _PI
+            l00, l01, l10, l11, l20, l21, l30, l31, l40, l41, l50, l51 = self._gain_flat
+            lim = self._limit
+            d_p = xp[4] + l40 * ep + l41 * ea
+            d_a = xp[5] + l50 * ep + l51 * ea
+            if lim != math.inf:
+                d_p = min(lim, max(-lim, d_p))
+                d_a = min(lim, max(-lim, d_a))
+            self._x = x = (
+                xp[0] + l00 * ep + l01 * ea,
+                xp[1] + l10 * ep + l11 * ea,
+                xp[2] + l20 * ep + l21 * ea,
+                xp[3] + l30 * ep + l31 * ea,
+                d_p,
+                d_a,
+            )
+            return x
+        if xp is None or np.shape(xp[0]) != np.shape(theta_p):
             # First call, or a batch of another shape (a new sweep): start at the measured angles, at rest.
             z = 0.0 * theta_p
-            self._x = (theta_p, theta_a, z, z, z, z)
-            return Estimate(*self._x)
-        else:
-            ep = wrap_angle(theta_p - xp[0])
-            ea = wrap_angle(theta_a - xp[1])
-            L = self._L
-            x = tuple(xp[i] + L[i][0] * ep + L[i][1] * ea for i in range(6))
-            if self.settings.disturbance_limit is not None:
-                lim = self.settings.disturbance_limit
-                x = (*x[:4], _clip(x[4], lim), _clip(x[5], lim))
+            self._x = x = (theta_p, theta_a, z, z, z, z)
+            return x
+        ep = wrap_angle(theta_p - xp[0])
+        ea = wrap_angle(theta_a - xp[1])
+        L = self._L
+        x = tuple(xp[i] + L[i][0] * ep + L[i][1] * ea for i in range(6))
+        if self.settings.disturbance_limit is not None:
+            lim = self.settings.disturbance_limit
+            x = (*x[:4], _clip(x[4], lim), _clip(x[5], lim))
         self._x = x
-        return Estimate(*x)
-
-    def _correct_scalar(self, xp: tuple[float, ...], theta_p: float, theta_a: float) -> tuple[float, ...]:
-        # wrap_angle written out (the same floor modulo): a call per angle is a fifth of this function.
-        ep = (theta_p - xp[0] + _PI) % _TWO_PI - _PI
-        ea = (theta_a - xp[1] + _PI) % _TWO_PI - _PI
-        l00, l01, l10, l11, l20, l21, l30, l31, l40, l41, l50, l51 = self._gain_flat
-        lim = self._limit
-        d_p = xp[4] + l40 * ep + l41 * ea
-        d_a = xp[5] + l50 * ep + l51 * ea
-        if lim != math.inf:
-            d_p = min(lim, max(-lim, d_p))
-            d_a = min(lim, max(-lim, d_a))
-        return (
-            xp[0] + l00 * ep + l01 * ea,
-            xp[1] + l10 * ep + l11 * ea,
-            xp[2] + l20 * ep + l21 * ea,
-            xp[3] + l30 * ep + l31 * ea,
-            d_p,
-            d_a,
-        )
+        return x
 
     def _predict_scalar(self, x: tuple[float, ...], tau: float) -> tuple[float, ...]:
         # ``rk4`` of ``derivative`` for one float state, unrolled. The disturbances are constant over the step

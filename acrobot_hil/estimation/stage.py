@@ -18,6 +18,10 @@ from acrobot_hil.control.linearise import without_coulomb
 from acrobot_hil.dynamics.state import JointState
 from acrobot_hil.estimation.kalman import Estimate, KalmanEstimator
 
+# ``JointState(a, b, c, d)`` runs the named tuple's Python-level ``__new__``; ``tuple.__new__`` on the class builds
+# the same object from a tuple in C (it runs before every RPDO).
+_joint_state = tuple.__new__
+
 
 class EstimatedController(BatchController):
     """``inner`` on the Kalman estimate; ``last_estimate`` is what it saw (for the log)."""
@@ -39,7 +43,18 @@ class EstimatedController(BatchController):
             bind(self.estimator)
         self._u: Any = 0.0
         self._predicted = False  # ``after_command`` has run the filter's prediction for the next ``torque``
-        self.last_estimate: Estimate | None = None
+        # What the law last saw: the posterior tuple, and its ``Estimate`` once someone asked for it (the log,
+        # after the RPDO), so the scalar path builds no object before the RPDO that only the log reads.
+        self._seen: tuple[Any, ...] | None = None
+        self._seen_estimate: Estimate | None = None
+
+    @property
+    def last_estimate(self) -> Estimate | None:
+        """The estimate the law saw in the last ``torque``/``torque_batch`` call (None before the first)."""
+        e = self._seen_estimate
+        if e is None and self._seen is not None:
+            e = self._seen_estimate = Estimate(*self._seen)
+        return e
 
     def close(self) -> None:
         """Close the wrapped law (the MPC's background solver thread) where it has a ``close``."""
@@ -58,7 +73,7 @@ class EstimatedController(BatchController):
         self.estimator.reset()
         self._u = 0.0
         self._predicted = False
-        self.last_estimate = None
+        self._seen = self._seen_estimate = None
 
     def after_command(self) -> None:
         """The filter's prediction for the next period, under the torque just commanded: the bus loop calls
@@ -82,9 +97,13 @@ class EstimatedController(BatchController):
         if not self._predicted:
             est.predict(self._u)
         self._predicted = False
-        e = est.correct(float(state.theta_p), float(state.theta_a))
-        self.last_estimate = e
-        u = float(self._law(e, t, batch=False))
+        # ``_law`` on the posterior tuple, written out: no ``Estimate`` before the RPDO (the same operations).
+        x = est.update(float(state.theta_p), float(state.theta_a))
+        self._seen, self._seen_estimate = x, None
+        u = self.inner.torque(_joint_state(JointState, x[:4]), t)
+        if self.use_disturbance:
+            u = u - x[5]  # cancel what the filter sees acting on the elbow beyond the model
+        u = float(u)
         self._u = min(self.limit, max(-self.limit, u)) if u == u else 0.0
         return u
 
@@ -93,7 +112,7 @@ class EstimatedController(BatchController):
         u_prev = self._u if isinstance(self._u, np.ndarray) and self._u.shape == tp.shape else np.zeros_like(tp)
         self._predicted = False
         e = self.estimator.step(tp, np.asarray(state.theta_a, dtype=float), u_prev)
-        self.last_estimate = e
+        self._seen, self._seen_estimate = None, e
         u = np.asarray(self._law(e, t, batch=True), dtype=float)
         self._u = np.clip(np.nan_to_num(u, nan=0.0), -self.limit, self.limit)
         return u

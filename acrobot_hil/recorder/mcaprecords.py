@@ -154,11 +154,21 @@ def opname(opcode: int) -> str:
         return f"unknown (opcode {opcode:#x})"
 
 
-def walk_messages(buf: bytes) -> Iterator[tuple[int, int, int, int]]:
-    """(channel_id, log_time, data_start, data_end) of each message record in a chunk's bytes."""
-    pos, end = 0, len(buf)
+def walk_records(
+    buf: bytes, start: int, end: int, on_definition: OnDefinition | None, short_tail_ok: bool = False
+) -> Iterator[tuple[int, int, int, int]]:
+    """The one walk of a chunk's records in ``buf[start:end]``: (channel_id, log_time, data_start, data_end)
+    of each message, the schemas and channels handed to ``on_definition`` on the way.
+
+    Raises ``ValueError`` for zero-filled bytes, a record running past ``end``, a message too short for
+    its header and, unless ``short_tail_ok``, a tail too short for a record header."""
+    pos = start
     unpack = struct.unpack_from
-    while pos + 9 <= end:
+    while pos < end:
+        if pos + 9 > end:
+            if short_tail_ok:
+                return
+            raise ValueError("record header overruns its chunk")
         op, ln = unpack("<BQ", buf, pos)
         if op == 0:
             raise zero_filled("inside a chunk")
@@ -171,7 +181,29 @@ def walk_messages(buf: bytes) -> Iterator[tuple[int, int, int, int]]:
                 raise ValueError("message record too short")
             cid, _seq, log_time = unpack("<HIQ", buf, body)
             yield cid, log_time, body + MSG_HEADER, nxt
+        elif on_definition is not None and op in (Opcode.CHANNEL, Opcode.SCHEMA):
+            on_definition(op, buf[body:nxt])
         pos = nxt
+
+
+def walk_messages(buf: bytes) -> Iterator[tuple[int, int, int, int]]:
+    """(channel_id, log_time, data_start, data_end) of each message record in a chunk's bytes.
+
+    A tail too short for a record header ends the walk quietly, as it always has here (``walk_chunk``
+    refuses it)."""
+    return walk_records(buf, 0, len(buf), None, short_tail_ok=True)
+
+
+def _located(buf: bytes, on_definition: OnDefinition | None, short_tail_ok: bool) -> Located:
+    """Every message of a chunk, per channel as three int64 arrays (log_time, data_start, data_end)."""
+    rows: dict[int, list[tuple[int, int, int]]] = {}
+    for cid, lt, s, e in walk_records(buf, 0, len(buf), on_definition, short_tail_ok):
+        rows.setdefault(cid, []).append((lt, s, e))
+    out: Located = {}
+    for cid, r in rows.items():
+        a = np.array(r, dtype=np.int64).reshape(-1, 3)
+        out[cid] = (a[:, 0], a[:, 1], a[:, 2])
+    return out
 
 
 def _le_u64(b: np.ndarray, at: np.ndarray) -> np.ndarray:
@@ -217,54 +249,15 @@ def from_index(batch: ChunkBatch) -> Located | None:
 
 
 def walk_definitions(buf: bytes, start: int, end: int, on_definition: OnDefinition) -> bool:
-    """Hand the schemas/channels in ``buf[start:end]`` to ``on_definition``; False if a message lies there too."""
-    pos = start
-    unpack = struct.unpack_from
-    while pos < end:
-        if pos + 9 > end:
-            raise ValueError("record header overruns its chunk")
-        op, ln = unpack("<BQ", buf, pos)
-        if op == 0:
-            raise zero_filled("inside a chunk")
-        body_end = pos + 9 + ln
-        if body_end > end:
-            raise ValueError("record overruns its chunk")
-        if op == Opcode.MESSAGE:
-            return False
-        if op in (Opcode.CHANNEL, Opcode.SCHEMA):
-            on_definition(op, buf[pos + 9 : body_end])
-        pos = body_end
-    return True
+    """Hand the schemas/channels in ``buf[start:end]`` to ``on_definition``; False if a message lies there too.
+
+    The walk stops at that message (a message too short for its header raises, as ``walk_chunk`` would)."""
+    return next(walk_records(buf, start, end, on_definition), None) is None
 
 
 def walk_chunk(buf: bytes, on_definition: OnDefinition) -> Located:
     """Every record of a chunk: definitions handed to ``on_definition``, messages located."""
-    rows: dict[int, list[tuple[int, int, int]]] = {}
-    pos, end = 0, len(buf)
-    unpack = struct.unpack_from
-    while pos < end:
-        if pos + 9 > end:
-            raise ValueError("record header overruns its chunk")
-        op, ln = unpack("<BQ", buf, pos)
-        if op == 0:
-            raise zero_filled("inside a chunk")
-        body = pos + 9
-        nxt = body + ln
-        if nxt > end:
-            raise ValueError("record overruns its chunk")
-        if op == Opcode.MESSAGE:
-            if ln < MSG_HEADER:
-                raise ValueError("message record too short")
-            cid, _seq, log_time = unpack("<HIQ", buf, body)
-            rows.setdefault(cid, []).append((log_time, body + MSG_HEADER, nxt))
-        elif op in (Opcode.CHANNEL, Opcode.SCHEMA):
-            on_definition(op, buf[body:nxt])
-        pos = nxt
-    out: Located = {}
-    for cid, r in rows.items():
-        a = np.array(r, dtype=np.int64).reshape(-1, 3)
-        out[cid] = (a[:, 0], a[:, 1], a[:, 2])
-    return out
+    return _located(buf, on_definition, short_tail_ok=False)
 
 
 def locate(batch: ChunkBatch, on_definition: OnDefinition) -> Located:
@@ -295,14 +288,7 @@ def locate_messages(batch: ChunkBatch) -> Located:
     """Where each channel's messages lie in a chunk (found by ``LogReader.batches()`` as it registered them)."""
     if batch.located is not None:
         return batch.located
-    rows: dict[int, list[tuple[int, int, int]]] = {}
-    for cid, lt, s, e in walk_messages(batch.buf):
-        rows.setdefault(cid, []).append((lt, s, e))
-    out: Located = {}
-    for cid, r in rows.items():
-        a = np.array(r, dtype=np.int64).reshape(-1, 3)
-        out[cid] = (a[:, 0], a[:, 1], a[:, 2])
-    return out
+    return _located(batch.buf, None, short_tail_ok=True)  # walk_messages' walk
 
 
 def in_file_order(located: Located) -> list[tuple[int, int, int, int]]:

@@ -35,19 +35,14 @@ import subprocess
 import sys
 import tempfile
 import threading
-from collections.abc import Collection, Mapping
+from collections.abc import Mapping
 from multiprocessing import Pipe
 from pathlib import Path
 from typing import Any
 
-from mcap.writer import CompressionType
-
 import acrobot_hil
-from acrobot_hil.config.loader import dump_config
-from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.recorder import ring, topics, writerproc
-from acrobot_hil.recorder.metadata import RunMetadata
-from acrobot_hil.recorder.writer import Recorder, RecorderError, RecorderStats, topic_error
+from acrobot_hil.recorder.writer import Opening, Recorder, RecorderError, RecorderStats, topic_error
 
 _MAX_RING = 1 << 26  # bytes; the record-count limit (queue_size) usually binds first
 _BYTES_PER_RECORD = 160  # ring bytes reserved per queue_size slot (a pickled CAN frame is ~150 B)
@@ -96,29 +91,21 @@ class ProcessRecorder(Recorder):
 
     def __init__(
         self,
-        path: Path,
-        metadata: RunMetadata,
-        config: AcrobotConfig | None = None,
-        queue_size: int = 65536,
-        flush_interval: float = 0.5,
-        fsync: bool = True,
-        chunk_size: int = 1 << 20,
-        compression: CompressionType = CompressionType.ZSTD,
+        opening: Opening,
         start_timeout: float = 60.0,
         batch: int | None = None,  # accepted so callers can switch backends; tunes the thread backend only
         yield_s: float | None = None,  # likewise
-        declare: Collection[str] | None = None,
         writer_idle: bool = True,
         writer_poll_s: float = writerproc.POLL_S,
         live: tuple[str, int, str] | None = None,
     ) -> None:
-        """``live``: (host, port, server name) to serve the records live from the writer process (``--live``)."""
-        if queue_size < 1:
-            raise ValueError("queue_size must be at least 1")
-        channels = topics.channel_table(declare)  # built here: the child must not import the safety package
-        self.path = Path(path)
-        self.metadata = metadata
-        self._max = queue_size
+        """``opening``: what ``Recorder.open`` checked and prepared; its channel table was built in this
+        process, as the child must not import the safety package. ``live``: (host, port, server name) to serve
+        the records live from the writer process (``--live``)."""
+        self.path = opening.path
+        self.metadata = metadata = opening.metadata
+        file, channels = opening.file, opening.channels
+        self._max = opening.queue_size
         self._declared = tuple(name for name, _, _ in channels)
         self._topic_table = {
             name: (i, ring.CODECS[i]) for i, name in enumerate(topics.ALL_TOPICS) if name in self._declared
@@ -131,7 +118,7 @@ class ProcessRecorder(Recorder):
         self._consumed_seen = 0  # the writer's CONSUMED word, re-read only when the count limit seems reached
         self._final: tuple[int, int] | None = None  # (written, encode_errors) once closed
         self._error: str | None = None
-        capacity = ring.align8(min(max(queue_size * _BYTES_PER_RECORD, 1 << 16), _MAX_RING))
+        capacity = ring.align8(min(max(opening.queue_size * _BYTES_PER_RECORD, 1 << 16), _MAX_RING))
         memfd = _memory_file(ring.HEADER + capacity)
         try:
             self._mem = mmap.mmap(memfd, ring.HEADER + capacity)
@@ -142,9 +129,9 @@ class ProcessRecorder(Recorder):
         _prefault(self._buf)
         self._ring = ring.RingProducer(self._buf, capacity)
         self._conn, child = Pipe(duplex=True)
-        yaml = dump_config(config) if config is not None else None
-        setup: tuple[Any, ...] = (capacity, str(self.path), metadata.to_mcap(), yaml, metadata.start_ns)
-        setup += (flush_interval, fsync, chunk_size, compression, channels, writer_idle, writer_poll_s, live)
+        setup: tuple[Any, ...] = (capacity, str(self.path), metadata.to_mcap(), opening.config_yaml, metadata.start_ns)
+        setup += (file.flush_interval, file.fsync, file.chunk_size, file.compression, channels)
+        setup += (writer_idle, writer_poll_s, live)
         cmd = writer_command(child.fileno(), memfd)
         self._proc: subprocess.Popen[bytes] | None = None
         reply: Any

@@ -11,18 +11,12 @@ import os
 import threading
 import time
 from collections import deque
-from collections.abc import Collection, Mapping
-from pathlib import Path
+from collections.abc import Mapping
 from typing import IO, Any
 
-from mcap.writer import CompressionType
-
-from acrobot_hil.config.loader import dump_config
-from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.recorder import topics
 from acrobot_hil.recorder.mcapfile import add_recorder_metadata, encode, start_mcap
-from acrobot_hil.recorder.metadata import RunMetadata
-from acrobot_hil.recorder.writer import Recorder, RecorderError, RecorderStats, topic_error
+from acrobot_hil.recorder.writer import Opening, Recorder, RecorderError, RecorderStats, topic_error
 
 __all__ = ["ThreadRecorder"]
 
@@ -42,32 +36,18 @@ class _Counters:
 class ThreadRecorder(Recorder):
     """The writer-thread backend (see the module docstring)."""
 
-    def __init__(
-        self,
-        path: Path,
-        metadata: RunMetadata,
-        config: AcrobotConfig | None = None,
-        queue_size: int = 65536,
-        flush_interval: float = 0.5,
-        fsync: bool = True,
-        chunk_size: int = 1 << 20,
-        compression: CompressionType = CompressionType.ZSTD,
-        batch: int = _BATCH,
-        yield_s: float = _YIELD_S,
-        declare: Collection[str] | None = None,
-    ) -> None:
-        if queue_size < 1:
-            raise ValueError("queue_size must be at least 1")
-        channels = topics.channel_table(declare)  # ValueError for an unknown name, before any file is made
-        self.path = Path(path)
-        self.metadata = metadata
+    def __init__(self, opening: Opening, batch: int = _BATCH, yield_s: float = _YIELD_S) -> None:
+        """``opening``: what ``Recorder.open`` checked and prepared."""
+        self.path = opening.path
+        self.metadata = metadata = opening.metadata
+        file = opening.file
         self._start_ns = metadata.start_ns
         self._queue: deque[tuple[int, float, Mapping[str, Any]]] = deque()
-        self._max = queue_size
-        self._flush_interval = flush_interval
+        self._max = opening.queue_size
+        self._flush_interval = file.flush_interval
         self._batch = max(1, batch)
         self._yield_s = yield_s
-        self._fsync = fsync
+        self._fsync = file.fsync
         self._local = threading.local()
         self._all_counters: list[_Counters] = []
         self._counters_lock = threading.Lock()  # taken once per producing thread, never per record
@@ -83,9 +63,14 @@ class ThreadRecorder(Recorder):
             self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed by close()
         except OSError as err:
             raise RecorderError(f"{self.path}: cannot open for writing: {err.strerror or err}") from None
-        yaml = dump_config(config) if config is not None else None
         self._writer, self._channel_of = start_mcap(
-            self._file, metadata.to_mcap(), yaml, self._start_ns, chunk_size, compression, channels
+            self._file,
+            metadata.to_mcap(),
+            opening.config_yaml,
+            self._start_ns,
+            file.chunk_size,
+            file.compression,
+            opening.channels,
         )
         self._flush_to_disk()
         self._thread = threading.Thread(target=self._run, name="mcap-recorder", daemon=True)

@@ -37,12 +37,15 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any, Literal
 
+from mcap.writer import CompressionType
+
+from acrobot_hil.config.loader import dump_config
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.recorder import topics
 from acrobot_hil.recorder.mcapfile import PROFILE, encode
 from acrobot_hil.recorder.metadata import RunMetadata
 
-__all__ = ["PROFILE", "Recorder", "RecorderError", "RecorderStats", "encode", "topic_error"]
+__all__ = ["PROFILE", "FileOptions", "Opening", "Recorder", "RecorderError", "RecorderStats", "encode", "topic_error"]
 
 
 class RecorderError(Exception):
@@ -57,6 +60,31 @@ class RecorderStats:
     encode_errors: int = 0
     dropped_by_topic: Mapping[str, int] = field(default_factory=dict)
     error: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class FileOptions:
+    """How a backend writes its file, the same for both: ``Recorder.open`` takes these as keywords."""
+
+    flush_interval: float = 0.5  # s between chunk flushes (each followed by an fsync): what a SIGKILL may lose
+    fsync: bool = True
+    chunk_size: int = 1 << 20  # bytes of records per chunk
+    compression: CompressionType = CompressionType.ZSTD
+
+
+DEFAULT_FILE = FileOptions()
+
+
+@dataclass(frozen=True, slots=True)
+class Opening:
+    """What ``Recorder.open`` hands either backend, checked and prepared before any file or process is made."""
+
+    path: Path
+    metadata: RunMetadata
+    config_yaml: str | None  # the run's config as the log's attachment holds it (None: no config given)
+    queue_size: int  # records that may wait for the writer; the next one is dropped and counted
+    channels: topics.ChannelTable  # the declared topics' channels, built in the control process (see procwriter)
+    file: FileOptions
 
 
 def topic_error(topic: str, declared: Collection[str]) -> str:
@@ -90,18 +118,30 @@ class Recorder(ABC):
         queue_size: int = 65536,
         backend: Backend | None = None,
         declare: Collection[str] | None = None,
+        *,
+        flush_interval: float = DEFAULT_FILE.flush_interval,
+        fsync: bool = DEFAULT_FILE.fsync,
+        chunk_size: int = DEFAULT_FILE.chunk_size,
+        compression: CompressionType = DEFAULT_FILE.compression,
         **options: Any,
     ) -> Recorder:
+        """``flush_interval`` … ``compression``: the file's ``FileOptions``; ``options``: the backend's own."""
         kind = backend or DEFAULT_BACKEND
+        if kind not in ("thread", "process"):
+            raise ValueError(f"unknown recorder backend {backend!r}; known: thread, process")
+        file = FileOptions(flush_interval=flush_interval, fsync=fsync, chunk_size=chunk_size, compression=compression)
+        if queue_size < 1:
+            raise ValueError("queue_size must be at least 1")
+        channels = topics.channel_table(declare)  # ValueError for an unknown name, before any file is made
+        config_yaml = dump_config(config) if config is not None else None
+        opening = Opening(Path(path), metadata, config_yaml, queue_size, channels, file)
         if kind == "thread":
             from acrobot_hil.recorder.threadwriter import ThreadRecorder
 
-            return ThreadRecorder(Path(path), metadata, config, queue_size, declare=declare, **options)
-        if kind == "process":
-            from acrobot_hil.recorder.procwriter import ProcessRecorder
+            return ThreadRecorder(opening, **options)
+        from acrobot_hil.recorder.procwriter import ProcessRecorder
 
-            return ProcessRecorder(Path(path), metadata, config, queue_size, declare=declare, **options)
-        raise ValueError(f"unknown recorder backend {backend!r}; known: thread, process")
+        return ProcessRecorder(opening, **options)
 
     @abstractmethod
     def log(self, topic: str, t: float, msg: Mapping[str, Any]) -> None:

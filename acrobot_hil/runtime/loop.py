@@ -185,11 +185,13 @@ class CyclicLoop:
         transport, period_ns, period = self.transport, self.period_ns, self.period
         stats, sampler, policy, reporter = self.stats, self.sampler, self.policy, self.reporter
         seq, mono_ns, lockstep = policy.sequence, self.clock.now_ns, self.lockstep
+        done = Phase.DONE  # read once: an enum member's look-up costs ~0.2 µs
         # One RPDO frame, refilled in place each cycle: no can.Message built per cycle. Safe to reuse: the
         # buses copy or pack a frame inside send, and the taps' references are used up within the cycle.
         rpdo_msg = self.rpdo.message(CW_DISABLE, 0.0)[0]
         rpdo_msg.data = bytearray(rpdo_msg.data)
-        payload, to_permille = self.rpdo.payload, self.rpdo.scale.to_permille
+        payload_into, to_permille = self.rpdo.payload_into, self.rpdo.scale.to_permille
+        rpdo_data = rpdo_msg.data
         # Only where ``send`` is the base class's (send, then taps) may the loop run its halves apart.
         split_send = type(transport).send is Transport.send
         self.controller.reset()
@@ -197,7 +199,7 @@ class CyclicLoop:
         sampler.heartbeat.start(wall_s(pacer.start()))
         next_hb = 0.0
         peak = 0.0
-        while seq.phase is not Phase.DONE:
+        while seq.phase is not done:
             cycle = self.cycle
             sampler.cycle = cycle
             slot = pacer.next_slot(self)
@@ -205,7 +207,7 @@ class CyclicLoop:
             sample = sampler.read(slot.sync_ns, now_s, slot.k * period)
             decision = policy.step(sample)
             tau = decision.torque
-            rpdo_msg.data[:] = payload(decision.controlword, to_permille(tau))
+            payload_into(rpdo_data, decision.controlword, to_permille(tau))  # in place: no bytes per cycle
             # ``Transport.send`` in its two halves: the frame leaves, the time is taken, and only then the taps
             # (wire meter, raw-frame record) see it; they are bookkeeping, not part of getting the RPDO out.
             if split_send:

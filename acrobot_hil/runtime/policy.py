@@ -30,6 +30,9 @@ from acrobot_hil.runtime.stop import CW_ENABLE, Phase, StopSequence
 from acrobot_hil.safety import Envelope, SafetyEvent, SafetyLog, TorqueGuard, TorqueTracking
 
 _NO_EVENTS: tuple[SafetyEvent, ...] = ()
+# Enum members read once: ``Phase.RUN`` is a class-attribute look-up through the enum's metaclass (~0.2 µs
+# each on CPython 3.11), and ``step`` runs before every RPDO.
+_RUN, _DISABLE, _OP_ENABLED = Phase.RUN, Phase.DISABLE, State.OPERATION_ENABLED
 
 
 def state_name(s: State | None) -> str:
@@ -90,9 +93,8 @@ class CyclePolicy:
         self.stop_reason = "end"  # "end", "signal", or the tripping event's kind
         self._dry_kinds: set[str] = set()
         self._track = False  # this cycle's sample is one the torque-tracking monitor judges
-        # What the law defers until the RPDO is out (the Kalman stage's prediction), looked up once.
-        hook = getattr(controller, "after_command", None)
-        self._after_command: Callable[[], None] | None = hook if callable(hook) else None
+        # What the law defers until the RPDO is out (the Kalman stage's prediction): a bound method, read once.
+        self._after_command: Callable[[], None] = controller.after_command
         self.decision = Decision()
 
     @property
@@ -106,10 +108,16 @@ class CyclePolicy:
         urgent = self.stop.urgent or s.comms_lost
         # Only a drive in Operation enabled is expected to deliver the command (else drive_fault trips);
         # judged on the phase this cycle began in, checked after the RPDO (``after_rpdo``).
-        self._track = s.fresh and seq.phase is Phase.RUN and s.drive_state is State.OPERATION_ENABLED
-        if seq.phase is Phase.RUN:
+        phase = seq.phase
+        self._track = s.fresh and phase is _RUN and s.drive_state is _OP_ENABLED
+        if phase is _RUN:
             tau = self._run_phase(s)
-            reason = self._stop_reason(cycle)
+            # The common cycle (no trip, no stop request, within the run) asks ``_stop_reason`` nothing.
+            stop = self.stop
+            if log.trip is None and stop.reason is None and cycle < self.duration_cycles:
+                reason = None
+            else:
+                reason = self._stop_reason(cycle)
             if reason is not None:
                 self.stop_reason = reason
                 seq.begin(cycle, s.drive_state, urgent)
@@ -120,7 +128,7 @@ class CyclePolicy:
         else:
             previous = seq.phase
             cw, tau = seq.step(cycle, s.drive_state, urgent)
-            if seq.phase is Phase.DISABLE and previous is not Phase.DISABLE:
+            if seq.phase is _DISABLE and previous is not _DISABLE:
                 log.add(SafetyEvent("quick_stop", f"drive {state_name(s.drive_state)}", cycle))
         d.controlword, d.torque = cw, tau
         d.events = log.events[n0:] if len(log.events) > n0 else _NO_EVENTS
@@ -131,8 +139,7 @@ class CyclePolicy:
         as what the drive must deliver. A tracking trip found here stops the run from the next cycle on
         (the monitor's hold time is tens of cycles: one more is nothing). First the law's deferred work
         (``after_command``: the estimator's prediction for the next cycle)."""
-        if self._after_command is not None:
-            self._after_command()
+        self._after_command()
         tracking = self.tracking
         if tracking is None:
             return
@@ -145,7 +152,7 @@ class CyclePolicy:
     def _run_phase(self, s: Sample) -> float:
         """The RUN phase's torque for this cycle; may trip the stop."""
         log, d, cycle = self.log, self.decision, s.cycle
-        if s.drive_state is not State.OPERATION_ENABLED and s.statusword is not None and s.usable:
+        if s.drive_state is not _OP_ENABLED and s.statusword is not None and s.usable:
             reason = f"drive left operation_enabled: {state_name(s.drive_state)} (statusword 0x{s.statusword:04X})"
             log.add(SafetyEvent("drive_fault", reason, cycle, trip=True))
             return 0.0

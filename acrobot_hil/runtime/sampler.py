@@ -74,7 +74,10 @@ class FeedbackSampler:
         consumer = bus.heartbeat_consumer_ms / 1000.0
         self.heartbeat = HeartbeatWatch({n: consumer for n in layout.nodes}, layout.nodes)
         self.router = FrameRouter(layout, self.tpdo, self.heartbeat, log, on_truth=on_truth, sdo_guard=sdo_guard)
-        self.converter = joint_converter(cfg)
+        self.converter = conv = joint_converter(cfg)
+        # ``conv.state``'s arithmetic with its constants read once: (sign, rad per count, offset) per joint.
+        p, a = conv.proximal, conv.active
+        self._scale = (p.sign, p.rad_per_count, p.offset, a.sign, a.rad_per_count, a.offset)
         self.max_step = runtime.max_angle_step
         self._poll = runtime.scheduling.poll_tpdos and not lockstep  # lockstep waits are not deadlines
         self._wait_ns = round(runtime.tpdo_wait * self.period_ns)
@@ -83,6 +86,7 @@ class FeedbackSampler:
         self.cycle = 0  # the cycle frames are routed for; the loop sets it before each slot
         self.t_tpdos_in = -1  # monotonic ns when the last TPDO of this cycle came in; -1 = not all came
         self.comms_lost = False
+        self._open_cycle = -1  # a cycle whose TPDOs all came and whose close waits for after_rpdo; -1: none
         self._prev: JointState | None = None
         self._prev_cycle = 0
         self._glitch_run = 0
@@ -106,11 +110,18 @@ class FeedbackSampler:
     def read(self, sync_ns: int, now_s: float, t_grid: float) -> Sample:
         """Wait for this SYNC's TPDOs, run the comm monitors, decode and check the feedback."""
         cycle = self.cycle
-        self._receive_tpdos(sync_ns)
         tpdo, log = self.tpdo, self.log
-        fresh = tpdo.end_cycle(cycle, log)
-        # Without feedback nothing can be confirmed: stop waiting for it, and stop at the shortest.
-        self.comms_lost = tpdo.lost()
+        self._close_cycle()  # a driver that skipped ``after_rpdo``: the last cycle is closed before this one
+        if self._receive_tpdos(sync_ns):
+            # Every TPDO came: closing the cycle (``TpdoWatch.end_cycle``) only zeroes the runs of misses and can
+            # trip nothing, so it waits until the RPDO is out (``after_rpdo``); nothing is lost either.
+            fresh = True
+            self._open_cycle = cycle
+            self.comms_lost = False
+        else:
+            fresh = tpdo.end_cycle(cycle, log)
+            # Without feedback nothing can be confirmed: stop waiting for it, and stop at the shortest.
+            self.comms_lost = tpdo.lost()
         s = self.sample
         s.cycle, s.fresh, s.comms_lost, s.t_grid = cycle, fresh, self.comms_lost, t_grid
         self._decode(s)
@@ -119,10 +130,18 @@ class FeedbackSampler:
     def after_rpdo(self, now_s: float) -> None:
         """The checks that can wait until the RPDO is out: the heartbeat consumer (a loss found here stops
         the run from the next cycle on, one period later than before the RPDO: nothing next to a
-        consumer time of hundreds of ms)."""
+        consumer time of hundreds of ms). Before it, the close of a cycle whose TPDOs all came (``read``)."""
+        self._close_cycle()
         self.heartbeat.check(now_s, self.cycle, self.log)
 
-    def _receive_tpdos(self, t_sync: int) -> None:
+    def _close_cycle(self) -> None:
+        cycle = self._open_cycle
+        if cycle >= 0:
+            self._open_cycle = -1
+            self.tpdo.end_cycle(cycle, self.log)
+
+    def _receive_tpdos(self, t_sync: int) -> bool:
+        """Route frames until every TPDO of this SYNC is in or the wait is over; True when all came."""
         now_s = t_sync / 1e9  # heartbeats that come in while waiting: on the SYNC's time
         transport, router, tpdo, mono_ns, cycle = self.transport, self.router, self.tpdo, self._now_ns, self.cycle
         gap_ns = 0
@@ -134,7 +153,9 @@ class FeedbackSampler:
             deadline = t_sync + self._wait_ns
         last_in = -1
         poll = self._poll
-        while not tpdo.all_fresh():
+        # Only a fresh TPDO (``handle`` True) changes what ``all_fresh`` says: asked once per fresh TPDO.
+        complete = tpdo.all_fresh()
+        while not complete:
             left = deadline - mono_ns()
             if left <= 0:
                 break
@@ -148,7 +169,9 @@ class FeedbackSampler:
                 last_in = t_in
                 if gap_ns:
                     deadline = min(deadline, t_in + gap_ns)
-        self.t_tpdos_in = last_in if tpdo.all_fresh() else -1
+                complete = tpdo.all_fresh()
+        self.t_tpdos_in = last_in if complete else -1
+        return complete
 
     def _decode(self, s: Sample) -> None:
         """Counts to SI; ``usable`` False when the controller must not use it (missing or implausible)."""
@@ -156,7 +179,10 @@ class FeedbackSampler:
         fresh = s.fresh
         if fresh:
             pos_p = fb.pos_p - 0x100000000 if fb.pos_p & 0x80000000 else fb.pos_p  # 0x6004 is u32 on the bus
-            measured = self.converter.state(pos_p, fb.vel_p, fb.pos_a, fb.vel_a)
+            # ``JointConverter.state`` written out (``JointScale.angle``/``rate``: the same operations in the
+            # same order, so the same bits; tests/runtime/test_sampler_decode.py holds the two together).
+            sp, rp, op, sa, ra, oa = self._scale
+            measured = JointState(sp * pos_p * rp - op, sa * fb.pos_a * ra - oa, sp * fb.vel_p * rp, sa * fb.vel_a * ra)
             if self.plausible(measured, cycle):
                 s.state = self._prev = measured
                 self._prev_cycle = cycle
@@ -166,7 +192,8 @@ class FeedbackSampler:
         if fb.statusword is None:
             s.drive_state, s.usable = None, False
             return
-        s.drive_state = self._drive_state(fb.statusword)
+        sw, cache = fb.statusword, self._states  # ``_drive_state``'s cache, read without its call
+        s.drive_state = cache[sw] if sw in cache else self._drive_state(sw)
         s.usable = fresh
 
     def _drive_state(self, statusword: int) -> State | None:
@@ -189,11 +216,14 @@ class FeedbackSampler:
         # Judge against the last *accepted* sample over the time since it, not one period: after a
         # missed TPDO or a rejected sample, a fast-moving link is legitimately further away, and a
         # one-period test would reject every later sample while the last torque is held unchecked.
-        gap = max(1, cycle - self._prev_cycle)
+        gap = cycle - self._prev_cycle
+        if gap < 1:
+            gap = 1
         T = gap * self.period
         limit = self.max_step * gap
-        jump_p = abs(new.theta_p - prev.theta_p - 0.5 * (new.omega_p + prev.omega_p) * T)
-        jump_a = abs(new.theta_a - prev.theta_a - 0.5 * (new.omega_a + prev.omega_a) * T)
+        tp, ta, wp, wa = new
+        jump_p = abs(tp - prev[0] - 0.5 * (wp + prev[2]) * T)
+        jump_a = abs(ta - prev[1] - 0.5 * (wa + prev[3]) * T)
         if jump_p <= limit and jump_a <= limit:
             self._glitch_run = 0
             return True

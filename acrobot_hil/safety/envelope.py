@@ -59,26 +59,43 @@ class Envelope:
     # fields (it runs before the RPDO every cycle).
     _k_p: float = field(init=False, repr=False)
     _k_a: float = field(init=False, repr=False)
+    # The limits as one flat tuple, read once per check (velocity, θ_p, θ_a, θ_s, upright): the check runs
+    # before every RPDO, and the config model's attributes cost more to read than the comparisons.
+    _flat: tuple[float, float, float, float, bool] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         m = self.model
         ms = m.total_mass
         object.__setattr__(self, "_k_p", (m.m_p * m.lc_p + m.m_a * m.l_p) / ms)
         object.__setattr__(self, "_k_a", m.m_a * m.lc_a / ms)
+        lim = self.limits
+        flat = (lim.joint_velocity, lim.theta_p_max, lim.theta_a_max, lim.com_angle_max, lim.posture == "upright")
+        object.__setattr__(self, "_flat", flat)
 
     def check(self, s: JointState, cycle: int, log: SafetyLog, trip: bool = True) -> bool:
         """True when the state is inside. With ``trip=False`` (dry run) violations are only logged."""
-        lim = self.limits
-        v = lim.joint_velocity
+        v, p_max, a_max, s_max, upright = self._flat
+        tp, ta, wp, wa = s
         # A NaN state fails every comparison below, so test finiteness first.
         isfinite = math.isfinite  # four calls, not a generator: this runs before every RPDO
-        if not (isfinite(s.theta_p) and isfinite(s.theta_a) and isfinite(s.omega_p) and isfinite(s.omega_a)):
+        if not (isfinite(tp) and isfinite(ta) and isfinite(wp) and isfinite(wa)):
             log.add(SafetyEvent("nan_guard", f"non-finite measured state {tuple(s)}", cycle, trip=trip))
             return False
-        if abs(s.omega_p) > v or abs(s.omega_a) > v:
-            reason = f"joint velocity ({s.omega_p:.2f}, {s.omega_a:.2f}) rad/s beyond ±{v:.2f} rad/s"
+        if abs(wp) > v or abs(wa) > v:
+            reason = f"joint velocity ({wp:.2f}, {wa:.2f}) rad/s beyond ±{v:.2f} rad/s"
             log.add(SafetyEvent("velocity_limit", reason, cycle, trip=trip))
             return False
+        # θ_s of ``com_state`` (the same expressions, so the same bits), without its velocities.
+        k_p, k_a, q = self._k_p, self._k_a, tp + ta
+        theta_s = -math.atan2(-k_p * math.sin(tp) - k_a * math.sin(q), k_p * math.cos(tp) + k_a * math.cos(q))
+        # Upright, ``from_equilibrium`` is the angle itself: the common case (inside) needs no call per angle.
+        if upright and abs(tp) <= p_max and abs(ta) <= a_max and abs(theta_s) <= s_max:
+            return True
+        return self._outside(s, theta_s, cycle, log, trip)
+
+    def _outside(self, s: JointState, theta_s: float, cycle: int, log: SafetyLog, trip: bool) -> bool:
+        """The angle checks in full, in their order, with the reason of the first one that fails."""
+        lim = self.limits
         theta_p = from_equilibrium(s.theta_p, lim.posture)
         if abs(theta_p) > lim.theta_p_max:
             reason = f"|θ_p| = {math.degrees(abs(theta_p)):.1f}° beyond {math.degrees(lim.theta_p_max):.1f}°"
@@ -90,11 +107,6 @@ class Envelope:
             reason = f"|θ_a| = {math.degrees(abs(s.theta_a)):.1f}° beyond {math.degrees(lim.theta_a_max):.1f}°"
             log.add(SafetyEvent("angle_limit", reason, cycle, trip=trip))
             return False
-        # θ_s of ``com_state`` (the same expressions, so the same bits), without its velocities.
-        k_p, k_a, q = self._k_p, self._k_a, s.theta_p + s.theta_a
-        theta_s = -math.atan2(
-            -k_p * math.sin(s.theta_p) - k_a * math.sin(q), k_p * math.cos(s.theta_p) + k_a * math.cos(q)
-        )
         theta_s = from_equilibrium(theta_s, lim.posture)
         if abs(theta_s) > lim.com_angle_max:
             reason = f"|θ_s| = {math.degrees(abs(theta_s)):.1f}° beyond {math.degrees(lim.com_angle_max):.1f}°"

@@ -9,13 +9,13 @@ import pytest
 
 from acrobot_hil.cia import (
     DataType,
+    DeviceUnits,
     EmcyCode,
     Function,
     NmtCommand,
     NmtState,
     PdoEntry,
     PdoMap,
-    Scaling,
     SyncCounter,
     classify,
     cob_id,
@@ -142,7 +142,7 @@ def test_mapping_value_and_entry_spec() -> None:
 
 
 def test_scaling_units_and_range() -> None:
-    sc = Scaling(drive_counts_per_rev=131072, encoder_counts_per_rev=65536, rated_torque=100.0)
+    sc = DeviceUnits(drive_counts_per_rev=131072, encoder_counts_per_rev=65536, rated_torque=100.0)
     assert sc.torque_to_permille(12.34) == 123
     assert sc.permille_to_torque(-5000) == -500.0
     assert sc.torque_to_permille(1e9) == 32767

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from acrobot_hil.config import load_config
 from acrobot_hil.config.models import PlantParams
 from acrobot_hil.control import coulomb
-from acrobot_hil.dynamics import AcrobotModel
+from acrobot_hil.control.linearise import upright_linearisation
+from acrobot_hil.control.lqr import LqrController
+from acrobot_hil.control.registry import make_controller
+from acrobot_hil.dynamics import AcrobotModel, JointState, rk4_step
 from acrobot_hil.dynamics.model import bias
 from acrobot_hil.robustness.study import default_levels
 
@@ -55,7 +60,20 @@ def test_base_damping_reaches_the_design_model_only() -> None:
 
 @pytest.mark.parametrize(
     "argv",
-    [["--starts", "0"], ["--base-damping", "nan"], ["--base-damping", "-1"], ["--controller", "bogus"]],
+    [
+        ["--starts", "0"],
+        ["--base-damping", "nan"],
+        ["--base-damping", "-1"],
+        ["--controller", "bogus"],
+        ["--dither", "nan", "50"],
+        ["--dither", "-1", "50"],
+        ["--dither", "10", "600"],
+        ["--dither", "10", "50", "--fade-deg", "0.1", "0.3"],
+        ["--dither", "10", "50", "--fade-time", "inf"],
+        ["--hold"],
+        ["--fade-deg", "0.3", "0.05"],
+        ["--also", "bogus"],
+    ],
 )
 def test_bad_arguments_are_one_line_errors(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert coulomb.main(argv) == 2
@@ -77,3 +95,56 @@ def test_rerun_reports_every_level_and_the_score(capsys: pytest.CaptureFixture[s
     # The score counts the nominal row with the four Coulomb rows, as `acrobot-hil robust` does.
     kept = sum(int(r.split("kept ")[1].split("/")[0]) for r in rows[:5])
     assert rows[5] == f"lqr Coulomb friction score {kept / 5:.3f}"
+
+
+def test_dither_flags_reach_the_config_and_the_extra_categories_run(capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = coulomb.with_dither_settings(
+        load_config("configs/evidence-150.yaml"), 120.0, 50.0, fade=(0.005, 0.001), fade_time=0.4, hold=True
+    )
+    d = cfg.controller.dither
+    assert (d.amplitude, d.frequency, d.fade_full, d.fade_zero, d.fade_time, d.hold) == (
+        120,
+        50,
+        0.005,
+        0.001,
+        0.4,
+        True,
+    )
+    argv = ["--controller", "lqr", "--starts", "1", "--dither", "120", "50", "--hold", "--also", "viscous friction"]
+    assert coulomb.main(argv) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("dither: square 120 N·m at 50 Hz") and "stuck-base hold" in out[0]
+    rows = [line.split(" kept")[0].rstrip() for line in out if line.startswith("lqr ")]
+    viscous = [f"lqr viscous friction {v} N·m·s/rad" for v in ("0.05", "0.1", "0.2", "0.5")]
+    coulombs = [f"lqr Coulomb {c} N·m" for c in ("0.1", "0.25", "0.5", "1")]
+    assert rows[:9] == ["lqr nominal", *viscous, *coulombs]
+    assert rows[9].startswith("lqr Coulomb friction score ") and rows[10].startswith("lqr viscous friction score ")
+
+
+def test_lqr_loses_stability_long_before_a_stuck_base_damping() -> None:
+    """Why a fixed law cycles: its loop is stable only for a small base damping, a stuck tanh base is c/ε."""
+    cfg = load_config("configs/evidence-150.yaml")
+    d = coulomb.lqr_damping_limit(cfg)
+    assert 1.0 < d < 0.1 / cfg.plant.friction.coulomb_smoothing / 10.0
+    k = LqrController(cfg).K
+    m = AcrobotModel.from_params(cfg.plant)
+    for damping, stable in ((0.98 * d, True), (1.02 * d, False), (100.0, False)):
+        a, b = upright_linearisation(replace(m, viscous_p=damping))
+        assert bool(np.max(np.linalg.eigvals(a - b @ k).real) < 0.0) is stable
+
+
+def test_dither_slip_amplitudes_are_what_the_plant_does() -> None:
+    """The printed slip amplitudes against the plant itself: the dither alone on the frictionless model from rest
+    at upright, one period (gravity's share over 20 ms at ≤ 0.05° is below the 1 % tolerance)."""
+    cfg = coulomb.with_dither_settings(load_config("configs/evidence-150.yaml"), 100.0, 50.0, fade=(0.0, 0.0))
+    law = make_controller("none", cfg)
+    m = AcrobotModel.from_params(cfg.plant)
+    s = JointState(0.0, 0.0, 0.0, 0.0)
+    wp, wa = [], []
+    for k in range(20):
+        s = rk4_step(m, s, law.torque(s, k / 1000.0), 1e-3)
+        wp.append(s.omega_p)
+        wa.append(s.omega_a)
+    v_p, v_a = coulomb.dither_slip(cfg)
+    assert (max(wp) - min(wp)) / 2.0 == pytest.approx(v_p, rel=0.01)
+    assert (max(wa) - min(wa)) / 2.0 == pytest.approx(v_a, rel=0.01)

@@ -12,7 +12,7 @@ import math
 
 from fwsim_rig import DRIVE, ENC_FMT, ENCODER, TPDO1_FMT, TPDO2_FMT, Rig, by_id, make_config
 
-from acrobot_hil.cia import Scaling, decode_statusword
+from acrobot_hil.cia import DeviceUnits, decode_statusword
 from acrobot_hil.dynamics import AcrobotModel, JointState, advance
 from firmware_sim import decode_truth
 
@@ -28,7 +28,7 @@ def test_lockstep_trajectory_matches_offline_reference() -> None:
     try:
         frames = rig.enable()  # the plant is released at the SYNC that enabled operation
         assert decode_statusword(TPDO1_FMT.unpack(bytes(by_id(frames, 0x182)[0].data))[0]).name == ("OPERATION_ENABLED")
-        sc = Scaling.from_bus(cfg.bus)
+        sc = DeviceUnits.from_bus(cfg.bus)
         model = AcrobotModel.from_params(cfg.emulator.plant)  # type: ignore[arg-type]
         period, step = cfg.bus.cycle_period, cfg.sim.step
         s = JointState(0.1, -0.2, 0.0, 0.0)

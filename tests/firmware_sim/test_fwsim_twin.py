@@ -19,7 +19,7 @@ from fwsim_rig import DRIVE, ENC_FMT, ENCODER, TPDO1_FMT, TPDO2_FMT, Rig, by_id,
 from perfect_scenarios import DATA, SCENARIOS, run_scenario
 from typer.testing import CliRunner
 
-from acrobot_hil.cia import Scaling
+from acrobot_hil.cia import DeviceUnits
 from acrobot_hil.cli.app import app
 from acrobot_hil.config.emulator import sample_substeps, true_plant
 from acrobot_hil.config.models import AcrobotConfig
@@ -141,7 +141,7 @@ def test_velocity_is_the_difference_of_the_reported_counts(clock: str) -> None:
         emulator={"clock": clock, "sensing": {"velocity_filter_tau": 0.0}},
     )
     rows = _run(cfg, 300)
-    sc = Scaling.from_bus(cfg.bus)
+    sc = DeviceUnits.from_bus(cfg.bus)
     for prev, row in itertools.pairwise(rows):
         assert row["vel"] == (row["pos"] - prev["pos"]) * 1000
         assert row["enc_speed"] == (row["enc_pos"] - prev["enc_pos"]) * 1000
@@ -175,7 +175,7 @@ def test_velocity_off_the_grid_still_measures_the_joint(emulator: dict[str, Any]
         emulator=emulator,
     )
     rows = _run(cfg, 40)
-    sc = Scaling.from_bus(cfg.bus)
+    sc = DeviceUnits.from_bus(cfg.bus)
     errors = [abs(sc.drive_velocity_to_rad_s(r["vel"]) - r["truth"].omega_a) for r in rows]
     enc_errors = [abs(sc.encoder_speed_to_rad_s(r["enc_speed"]) - r["truth"].omega_p) for r in rows]
     assert max(errors) < 0.12 and max(enc_errors) < 0.2  # two counts per sample and the sample's lag
@@ -194,7 +194,7 @@ def test_filter_step_response() -> None:
         },
     )
     rows = _run(cfg, 8, amplitude=0)
-    sc = Scaling.from_bus(cfg.bus)
+    sc = DeviceUnits.from_bus(cfg.bus)
     quantum = sc.encoder_speed_to_rad_s(1000)  # one count per ms: 0.096 rad/s
     speeds = [sc.encoder_speed_to_rad_s(r["enc_speed"]) for r in rows]
     expected = [spin * (1.0 - math.exp(-(k + 1))) for k in range(len(rows))]

@@ -14,7 +14,7 @@ import random
 import pytest
 from fwsim_rig import ENC_FMT, ENCODER, Rig, by_id, make_config, wall_ticks
 
-from acrobot_hil.cia import Scaling, sync_message
+from acrobot_hil.cia import DeviceUnits, sync_message
 from acrobot_hil.config.models import AcrobotConfig
 from acrobot_hil.dynamics import AcrobotModel, JointState, rk4_step
 from acrobot_hil.dynamics.disturbance import tip_force_at
@@ -80,7 +80,7 @@ def test_wall_sync_samples_the_plant_at_its_arrival_time() -> None:
     try:
         rig.enable()  # released at the SYNC that enabled operation: tick 0 at the rig's clock now
         ref = TickReference(cfg, rig.clock.t)
-        sc = Scaling.from_bus(cfg.bus)
+        sc = DeviceUnits.from_bus(cfg.bus)
         rng = random.Random(7)
         period, h = cfg.bus.cycle_period, cfg.sim.step
         arrival = rig.clock.t
@@ -155,7 +155,7 @@ def test_sdo_disable_between_syncs_acts_from_the_next_tick(last_raw: int) -> Non
     try:
         rig.enable()
         ref = TickReference(cfg, rig.clock.t)
-        sc = Scaling.from_bus(cfg.bus)
+        sc = DeviceUnits.from_bus(cfg.bus)
         period = cfg.bus.cycle_period
         arrival = rig.clock.t
         for raw in (400, 400, 400, 400, last_raw):

@@ -6,12 +6,12 @@ import os
 import select
 import signal
 import struct
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from conftest import child, wait_exited
 
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
 from acrobot_hil.recorder.reader import RECORD_SIZE_LIMIT, LogError, LogReader, read_log, scan
@@ -50,8 +50,7 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path, recorder_backend: 
     progress = tmp_path / "progress"
     progress.write_bytes(bytes(16))
     cmd = [sys.executable, "-c", _CHILD, str(path), recorder_backend, str(progress)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
-    try:
+    with child(cmd) as proc:
         ready, _, _ = select.select([proc.stdout], [], [], 60.0)
         assert ready, "child did not start within 60 s"
         assert proc.stdout is not None
@@ -61,18 +60,11 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path, recorder_backend: 
             time.sleep(0.1)  # 2.5 s of the child's own log time, however long that takes here
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
     assert proc.returncode == -signal.SIGKILL
     logged, t_logged = struct.unpack("<qd", progress.read_bytes())
     assert t_logged >= 2.5
     if writer_pid:  # the writer process outlives the child for a moment: let it finish the file
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline and not _exited(writer_pid):
-            time.sleep(0.05)
-        assert _exited(writer_pid), "writer process outlived its parent by a minute"
+        assert wait_exited(writer_pid, 60.0), "writer process outlived its parent by a minute"
     info_out: list = []
     states = [(lt, m) for tp, lt, m in read_log(path, topics=[topics.STATE], info_out=info_out)]
     info = info_out[0]
@@ -89,14 +81,6 @@ def test_sigkill_loses_at_most_about_a_second(tmp_path: Path, recorder_backend: 
         lost = t_logged - states[-1][1]["theta_p"]
         assert lost < 2.0, f"lost {lost:.2f} s of log time"
         assert (states[-1][0] - start_ns) / 1e9 > 0.5
-
-
-def _exited(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")  # a zombie has finished its work
-    except FileNotFoundError:
-        return True
 
 
 def _good_log(path: Path, n: int = 3000) -> None:

@@ -6,34 +6,16 @@ import math
 import os
 import select
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import raw_messages
+from conftest import child, raw_messages, wait_exited
 
 from acrobot_hil.recorder import Recorder, RunMetadata, topics
 from acrobot_hil.recorder.reader import read_log, scan
-
-
-def _exited(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] in ("Z", "X")  # a zombie has finished its work
-    except FileNotFoundError:
-        return True
-
-
-def _wait_exited(pid: int, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if _exited(pid):
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.mark.parametrize("recorder_backend", ["process"], indirect=True)
@@ -96,7 +78,7 @@ def test_writer_ignores_sigint_and_exits_after_close(tmp_path: Path) -> None:
     rec.log(topics.COMMAND, 0.0, {"tau_a": 1.0, "tau_raw": 2.0})
     stats = rec.close()
     assert stats.error is None and stats.written == 1
-    assert _wait_exited(pid, 10.0)
+    assert wait_exited(pid, 10.0)
     assert scan(path).complete
 
 
@@ -121,8 +103,7 @@ def test_writer_saves_the_ring_when_the_control_process_is_killed(tmp_path: Path
     # (an hour away), so the writer wrote them after noticing its parent died. No wall-clock bound: a
     # loaded machine may be slow, but nothing logged may be lost.
     path = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(path)], stdout=subprocess.PIPE, text=True)
-    try:
+    with child([sys.executable, "-c", _CHILD, str(path)]) as proc:
         assert proc.stdout is not None
         ready, _, _ = select.select([proc.stdout], [], [], 60.0)
         assert ready, "child did not start within 60 s"
@@ -131,11 +112,7 @@ def test_writer_saves_the_ring_when_the_control_process_is_killed(tmp_path: Path
         assert ready and proc.stdout.readline().strip() == "logged"
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=30)
-    assert _wait_exited(writer_pid, 60.0), "writer process outlived its parent"
+    assert wait_exited(writer_pid, 60.0), "writer process outlived its parent"
     info_out: list = []
     states = [m for _, _, m in read_log(path, topics=[topics.STATE], info_out=info_out)]
     assert info_out[0].truncated and not info_out[0].complete  # a killed run must not look like a clean one

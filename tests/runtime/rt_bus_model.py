@@ -16,7 +16,7 @@ What the bus adds on top of the core, and so this module models by hand, is the 
 * The sensor hands counts out as ``counts·(2π/cpr)``; the drive sends the integer counts and the host decodes
   ``counts·2π/cpr``, a different rounding. The count is recovered from the sensor's angle (exact: an integer
   below 2**53, within a few ulps) and decoded as the host decodes it.
-* Velocities travel as integer counts/s (``Scaling``), positions of the perfect twin as the firmware's own
+* Velocities travel as integer counts/s (``DeviceUnits``), positions of the perfect twin as the firmware's own
   ``floor(x + 0.5)`` rounding of the exact angle.
 * The drive lags its current, not its torque: the demand is divided by the torque constant, saturated at the
   current limit, lagged, and multiplied back before the ripple (``firmware_sim.motor``): the same expressions
@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.scaling import DeviceUnits
 from acrobot_hil.closedloop.actuation import Actuator, ripple
 from acrobot_hil.closedloop.core import PlantStep, Sensor, SensorSpec, realistic_sensing
 from acrobot_hil.closedloop.sensing import quantise
@@ -81,7 +81,7 @@ class BusTrace:
     tau_applied: np.ndarray
 
 
-def _wire_view(sc: Scaling, cfg: AcrobotConfig, read: JointState, realistic: bool) -> JointState:
+def _wire_view(sc: DeviceUnits, cfg: AcrobotConfig, read: JointState, realistic: bool) -> JointState:
     """What the host decodes from the drive's and the encoder's TPDOs, given the sensor's reading."""
     enc_cpr, drv_cpr = cfg.bus.encoder_counts_per_rev, cfg.bus.drive_counts_per_rev
     if realistic:
@@ -105,7 +105,7 @@ def bus_reference(cfg: AcrobotConfig, cycles: int) -> BusTrace:
     assert emu.clock == "lockstep", "the reference models the lockstep clock"
     assert emu.sensing.angle_noise_counts == 0.0, "the emulator's encoder noise is its own stream: not modelled"
     realistic = realistic_sensing(cfg)
-    sc = Scaling.from_bus(cfg.bus)
+    sc = DeviceUnits.from_bus(cfg.bus)
     params = true_plant(cfg)
     period = cfg.bus.cycle_period_us * 1e-6  # what the drive reads from 0x1006
     n_sub = max(1, round(period / emulator_step(cfg)))

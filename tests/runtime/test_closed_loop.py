@@ -34,7 +34,7 @@ import pytest
 from rt_bus_model import BusTrace, bus_reference
 from rt_helpers import Logs, paper_config, perfect_paper_config, run
 
-from acrobot_hil.cia.scaling import Scaling
+from acrobot_hil.cia.scaling import DeviceUnits
 from acrobot_hil.cli.common import with_overrides
 from acrobot_hil.config import AcrobotConfig
 from acrobot_hil.control import make_controller
@@ -75,7 +75,7 @@ class _CommandDelay(Controller):
     def __init__(self, inner: Controller, cfg: AcrobotConfig, permille: bool) -> None:
         self.inner = inner
         self.name = inner.name
-        self.scaling = Scaling.from_bus(cfg.bus) if permille else None
+        self.scaling = DeviceUnits.from_bus(cfg.bus) if permille else None
         self.limit = cfg.limits.torque
         self._next = 0.0
 
