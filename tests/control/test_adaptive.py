@@ -15,8 +15,8 @@ from acrobot_hil.config.adaptive import AdaptiveSettings
 from acrobot_hil.config.emulator import true_plant
 from acrobot_hil.config.loader import load_config
 from acrobot_hil.config.models import AcrobotConfig, ControllerConfig, InitialState
-from acrobot_hil.control.adaptive import (
-    AdaptiveLqrController,
+from acrobot_hil.control.adaptive import AdaptiveLqrController
+from acrobot_hil.control.adaptive_model import (
     RecursiveLeastSquares,
     linear_model,
     raw_rows,

@@ -29,9 +29,9 @@ import pytest
 from acrobot_hil.config.adaptive import AdaptiveSettings
 from acrobot_hil.config.loader import load_config
 from acrobot_hil.config.models import AcrobotConfig, ControllerConfig, InitialState
-from acrobot_hil.control.adaptive import (
+from acrobot_hil.control.adaptive import AdaptiveLqrController
+from acrobot_hil.control.adaptive_model import (
     PHYSICAL,
-    AdaptiveLqrController,
     RecursiveLeastSquares,
     linear_model,
     raw_rows,
