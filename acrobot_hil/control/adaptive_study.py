@@ -39,6 +39,7 @@ from acrobot_hil.control.lqr import LqrController
 from acrobot_hil.dynamics import AcrobotModel
 from acrobot_hil.dynamics.state import JointState
 from acrobot_hil.estimation.stage import with_estimator
+from acrobot_hil.robustness.report import level_label
 from acrobot_hil.robustness.study import Level, StudyResult, default_levels, run_study, seeded_starts
 from acrobot_hil.sim.offline import SimResult, simulate
 from acrobot_hil.sim.outcome import Outcome
@@ -94,8 +95,7 @@ def level_rows(results: Sequence[StudyResult]) -> str:
     head += "|---|---:|" + "---|" * len(results) + "\n"
     rows = []
     for k, lv in enumerate(results[0].levels):
-        unit = f" {lv.unit}" if lv.unit else ""
-        name = f"{lv.note} ({lv.value:.3g}{unit})" if lv.note else f"{lv.value:g}{unit}"
+        name = level_label(lv)
         cells = []
         for r in results:
             ok = r.success[k]

@@ -7,12 +7,18 @@ from pathlib import Path
 
 import numpy as np
 
-from acrobot_hil.robustness.study import StudyResult
+from acrobot_hil.robustness.study import Level, StudyResult
 
 
 def markdown_table(results: Sequence[StudyResult]) -> str:
     """Category scores (each over its levels and the shared nominal row), then the per-level table."""
     return category_table(results) + "\n" + level_table(results)
+
+
+def level_label(lv: Level) -> str:
+    """A level's value as the tables print it: its note with the value, or the value with its unit."""
+    unit = f" {lv.unit}" if lv.unit else ""
+    return f"{lv.note} ({lv.value:.3g}{unit})" if lv.note else f"{lv.value:g}{unit}"
 
 
 def level_table(results: Sequence[StudyResult]) -> str:
@@ -21,8 +27,7 @@ def level_table(results: Sequence[StudyResult]) -> str:
     head += "|---|---:|" + "---:|" * len(results) + "\n"
     rows = []
     for k, lv in enumerate(results[0].levels):
-        unit = f" {lv.unit}" if lv.unit else ""
-        name = f"{lv.note} ({lv.value:.3g}{unit})" if lv.note else f"{lv.value:g}{unit}"
+        name = level_label(lv)
         cells = " | ".join(f"{float(np.mean(r.success[k])):.2f}" for r in results)
         rows.append(f"| {lv.category} | {name} | {cells} |\n")
     return head + "".join(rows)
